@@ -1,0 +1,159 @@
+"""Structure-of-arrays containers handed to the numba kernels.
+
+Each container is a ``NamedTuple`` of numpy arrays: numba compiles one version
+of a kernel per tuple type, the Python layer swaps arrays in and out (growth,
+neighbour rebuild, restart) without copying, and a checkpoint is simply every
+field of every container.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Balls(NamedTuple):
+    """Per-particle state. Velocities and spins live at half steps (leapfrog)."""
+
+    pos: np.ndarray  # (n, 3) m
+    vel: np.ndarray  # (n, 3) m/s, v^{n-1/2} before a step's force stage
+    spin: np.ndarray  # (n, 3) rad/s
+    force: np.ndarray  # (n, 3) N, unbalanced force of the last step (damping excluded)
+    torque: np.ndarray  # (n, 3) N m
+    accel: np.ndarray  # (n, 3) m/s^2 of the last step, damping included
+    ang_accel: np.ndarray  # (n, 3) rad/s^2
+    radius: np.ndarray  # (n,) m
+    mass: np.ndarray  # (n,) kg, gravitational (real) mass
+    inv_mass: np.ndarray  # (n,) 1/kg, inverse inertial mass (density scaling acts here)
+    inv_inertia: np.ndarray  # (n,) inverse inertial moment of inertia
+    material: np.ndarray  # (n,) int32 material index
+    fixed: np.ndarray  # (n,) uint8: bits 0-2 fix vx, vy, vz; bits 3-5 fix wx, wy, wz
+    damping: np.ndarray  # (n,) local damping coefficient alpha
+    pos_build: np.ndarray  # (n, 3) positions at the last neighbour build
+    e_damp: np.ndarray  # (n,) J, energy dissipated by local damping
+
+
+class Pairs(NamedTuple):
+    """Ball-ball candidate pairs (end1 = ``i`` < end2 = ``j``), CSR by ``i``.
+
+    ``col_ptr``/``col_idx`` list, for every ball, the pairs in which it is end2,
+    in ascending pair order, so forces are gathered in a fixed order whatever
+    the thread count.
+    """
+
+    row_ptr: np.ndarray  # (n+1,) int64
+    pi: np.ndarray  # (m,) int32
+    pj: np.ndarray  # (m,) int32
+    col_ptr: np.ndarray  # (n+1,) int64
+    col_idx: np.ndarray  # (m,) int64
+    fs: np.ndarray  # (m, 3) shear force on end2
+    fn: np.ndarray  # (m,) linear normal force, compression positive
+    nold: np.ndarray  # (m, 3) normal of the previous step
+    cflag: np.ndarray  # (m,) uint8 contact flags (contact.F_*)
+    force: np.ndarray  # (m, 3) total force on end2 this step
+    arm: np.ndarray  # (m, 2) distances from the two centres to the contact point
+    e_slip: np.ndarray  # (m,) J
+    e_dash: np.ndarray  # (m,) J
+    # Parallel-bond state; length m when bonds are in use, else 0.
+    bstate: np.ndarray  # (mb,) int8: 0 none, 1 broken tension, 2 broken shear, 3 bonded
+    fbn: np.ndarray  # (mb,) bond normal force, tension positive
+    fbs: np.ndarray  # (mb, 3) bond shear force on end2
+    mbt: np.ndarray  # (mb,) bond twisting moment on end2
+    mbb: np.ndarray  # (mb, 3) bond bending moment on end2
+    e_bond_break: np.ndarray  # (mb,) strain energy released at breakage, J
+
+
+class WallContacts(NamedTuple):
+    """Ball-wall-piece candidates, sorted by (ball, piece), CSR by ball."""
+
+    row_ptr: np.ndarray  # (n+1,) int64
+    ball: np.ndarray  # (m,) int32
+    piece: np.ndarray  # (m,) int32
+    fs: np.ndarray  # (m, 3)
+    fn: np.ndarray  # (m,)
+    nold: np.ndarray  # (m, 3)
+    cflag: np.ndarray  # (m,) uint8
+    force: np.ndarray  # (m, 3) force on the wall (end2)
+    arm: np.ndarray  # (m,) distance from the ball centre to the contact point
+    point: np.ndarray  # (m, 3) contact point of this step
+    e_slip: np.ndarray  # (m,)
+    e_dash: np.ndarray  # (m,)
+    e_work: np.ndarray  # (m,) work done by the moving wall on the balls, J
+    # Scratch of the facet-resolution pass (meshes), refreshed every step.
+    q: np.ndarray  # (m, 3) closest point
+    gap: np.ndarray  # (m,)
+    nrm: np.ndarray  # (m, 3)
+    feature: np.ndarray  # (m,) int8
+    keep: np.ndarray  # (m,) uint8
+
+
+class Walls(NamedTuple):
+    """Rigid walls: pose, kinematics, measured loads, servo settings, pieces."""
+
+    material: np.ndarray  # (w,) int32
+    center: np.ndarray  # (w, 3) current reference point (rotation centre)
+    center_ref: np.ndarray  # (w, 3) reference point in the reference geometry
+    quat: np.ndarray  # (w, 4) rotation from the reference geometry (w, x, y, z)
+    velocity: np.ndarray  # (w, 3) m/s
+    spin: np.ndarray  # (w, 3) rad/s about ``center``
+    force: np.ndarray  # (w, 3) N, force exerted by the balls on the wall
+    torque: np.ndarray  # (w, 3) N m about ``center``
+    n_contacts: np.ndarray  # (w,) int64
+    sum_kn: np.ndarray  # (w,) N/m, sum of normal stiffnesses of active contacts
+    servo_on: np.ndarray  # (w,) uint8
+    servo_target: np.ndarray  # (w,) Pa, compression positive
+    servo_area: np.ndarray  # (w,) m^2
+    servo_dir: np.ndarray  # (w, 3) unit normal pointing into the specimen
+    servo_gain: np.ndarray  # (w,) alpha_s of the gain rule
+    servo_vmax: np.ndarray  # (w,) m/s
+    ptype: np.ndarray  # (p,) int8 piece type (geometry.PLANE ...)
+    pwall: np.ndarray  # (p,) int32 owning wall
+    pflags: np.ndarray  # (p,) int8 (geometry.TWO_SIDED)
+    geom_ref: np.ndarray  # (p, 12) geometry in the reference pose
+    geom: np.ndarray  # (p, 12) current geometry
+    pvid: np.ndarray  # (p, 3) int64 global vertex ids of triangle pieces, else -1
+    kp_wall: np.ndarray  # (k,) int32 wall of each key point
+    kp_ref: np.ndarray  # (k, 3) key points (their motion bounds the wall's motion)
+    kp_build: np.ndarray  # (k, 3) key point positions at the last neighbour build
+
+
+def empty_balls(n: int = 0) -> Balls:
+    z3 = lambda: np.zeros((n, 3))  # noqa: E731
+    return Balls(z3(), z3(), z3(), z3(), z3(), z3(), z3(), np.zeros(n), np.zeros(n), np.zeros(n),
+                 np.zeros(n), np.zeros(n, np.int32), np.zeros(n, np.uint8), np.zeros(n), z3(),
+                 np.zeros(n))
+
+
+def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
+    mb = m if bonds else 0
+    return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
+                 np.zeros(n + 1, np.int64), np.zeros(m, np.int64), np.zeros((m, 3)), np.zeros(m),
+                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 3)), np.zeros((m, 2)),
+                 np.zeros(m), np.zeros(m), np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)),
+                 np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
+
+
+def empty_wall_contacts(n: int, m: int = 0) -> WallContacts:
+    return WallContacts(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
+                        np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8),
+                        np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)), np.zeros(m), np.zeros(m),
+                        np.zeros(m), np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)),
+                        np.zeros(m, np.int8), np.zeros(m, np.uint8))
+
+
+def empty_walls() -> Walls:
+    return Walls(np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 4)),
+                 np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                 np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.uint8), np.zeros(0),
+                 np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0, np.int8),
+                 np.zeros(0, np.int32), np.zeros(0, np.int8), np.zeros((0, 12)), np.zeros((0, 12)),
+                 np.zeros((0, 3), np.int64), np.zeros(0, np.int32), np.zeros((0, 3)),
+                 np.zeros((0, 3)))
+
+
+def resized(arr: np.ndarray, n: int) -> np.ndarray:
+    """Copy of ``arr`` with its first axis resized to ``n`` (new rows zero)."""
+    out = np.zeros((n,) + arr.shape[1:], dtype=arr.dtype)
+    m = min(n, arr.shape[0])
+    out[:m] = arr[:m]
+    return out

@@ -1,0 +1,175 @@
+"""PFC linear contact model (physics.md section 1) as scalar numba kernels.
+
+The same law serves ball-ball and ball-wall contacts; only the kinematics that
+feed it differ. Contact properties come from a material-pair table
+``props[mat1, mat2, :]`` whose columns are the ``P_*`` indices below, so a
+contact model is a set of columns plus a law, and the parallel-bond model adds
+its columns and a law that runs beside this one in the same loop.
+
+Per-contact state (arrays of the contact table, index ``k``):
+``fs[k]`` shear force on end2 (global vector in the contact plane),
+``fn[k]`` linear normal force (compression positive), ``nold[k]`` the normal of
+the previous step, ``cflag[k]`` bit flags, ``e_slip[k]`` and ``e_dash[k]``
+accumulated slip and dashpot dissipation.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+# Columns of the material-pair property table.
+P_KN = 0
+P_KS = 1
+P_MU = 2
+P_BETA_N = 3
+P_BETA_S = 4
+P_DP_MODE = 5
+P_RGAP = 6
+P_LIN_MODE = 7
+P_MODEL = 8
+P_PB_KN = 9
+P_PB_KS = 10
+P_PB_TEN = 11
+P_PB_COH = 12
+P_PB_TANFA = 13
+P_PB_RMUL = 14
+P_PB_MCF = 15
+NPROP = 16
+
+MODEL_LINEAR = 0
+MODEL_PBOND = 1
+
+# Bits of cflag.
+F_ACTIVE = 1  # linear part was active at the previous step
+F_SLIP = 2  # sliding at the previous step
+F_NORMAL = 4  # nold holds the previous step's normal (contact active or bonded)
+
+
+@njit(cache=True, inline="always")
+def rotate_into_plane(vx, vy, vz, nox, noy, noz, nx, ny, nz, twist):
+    """Carry a stored contact-plane vector from the old plane into the new one.
+
+    Minimal rotation taking ``n_old`` to ``n``, then a rotation about ``n`` by the
+    mean spin (``twist`` = 0.5 (w1 + w2) . n dt), then removal of any residual
+    normal part (physics.md 1.5; the classic PFC/Cundall form, as in YADE).
+    """
+    cx = noy * nz - noz * ny
+    cy = noz * nx - nox * nz
+    cz = nox * ny - noy * nx
+    rx = vx - (vy * cz - vz * cy)
+    ry = vy - (vz * cx - vx * cz)
+    rz = vz - (vx * cy - vy * cx)
+    tx = twist * nx
+    ty = twist * ny
+    tz = twist * nz
+    sx = rx - (ry * tz - rz * ty)
+    sy = ry - (rz * tx - rx * tz)
+    sz = rz - (rx * ty - ry * tx)
+    d = sx * nx + sy * ny + sz * nz
+    return sx - d * nx, sy - d * ny, sz - d * nz
+
+
+@njit(cache=True, inline="always")
+def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, ddy, ddz,
+               twist, mass_c, dt, bonded):
+    """Linear part plus dashpots for contact ``k``; returns the force on end2.
+
+    ``(ddx, ddy, ddz)`` is the relative displacement increment of end2 with
+    respect to end1 over this step, ``mass_c`` the contact mass used by the
+    dashpots. The caller maintains ``F_NORMAL`` and ``nold``.
+    """
+    flag = cflag[k]
+    rgap = p[P_RGAP]
+    if gap > rgap:
+        if flag & F_ACTIVE:
+            # Reset on deactivation (A-17): the next touch starts with no shear.
+            fs[k, 0] = 0.0
+            fs[k, 1] = 0.0
+            fs[k, 2] = 0.0
+            fn[k] = 0.0
+        cflag[k] = flag & ~(F_ACTIVE | F_SLIP)
+        return 0.0, 0.0, 0.0
+    kn = p[P_KN]
+    ks = p[P_KS]
+    ddn = ddx * nx + ddy * ny + ddz * nz
+    dsx = ddx - ddn * nx
+    dsy = ddy - ddn * ny
+    dsz = ddz - ddn * nz
+    delta = rgap - gap
+    was_active = (flag & F_ACTIVE) != 0
+    c = 1.0
+    if not was_active and ddn != 0.0:
+        # Activation correction: count only the part of the step after first touch.
+        c = -delta / ddn
+        if c < 0.0:
+            c = 1.0
+        if c > 1.0:
+            c = 1.0
+    if p[P_LIN_MODE] == 0.0:
+        fnew = kn * delta
+    else:
+        fnew = fn[k] - kn * c * ddn
+    if fnew < 0.0:
+        fnew = 0.0
+    fx = fs[k, 0]
+    fy = fs[k, 1]
+    fz = fs[k, 2]
+    if was_active and (flag & F_NORMAL):
+        fx, fy, fz = rotate_into_plane(fx, fy, fz, nold[k, 0], nold[k, 1], nold[k, 2],
+                                       nx, ny, nz, twist)
+    ox = fx
+    oy = fy
+    oz = fz
+    fx -= ks * c * dsx
+    fy -= ks * c * dsy
+    fz -= ks * c * dsz
+    fmax = p[P_MU] * fnew
+    mag = math.sqrt(fx * fx + fy * fy + fz * fz)
+    slip = False
+    if mag > fmax:
+        slip = True
+        if mag > 0.0:
+            f = fmax / mag
+            fx *= f
+            fy *= f
+            fz *= f
+        if ks > 0.0:
+            # Work of friction on the slip part of the increment (physics.md 1.9).
+            ux = c * dsx + (fx - ox) / ks
+            uy = c * dsy + (fy - oy) / ks
+            uz = c * dsz + (fz - oz) / ks
+            w = 0.5 * ((fx + ox) * ux + (fy + oy) * uy + (fz + oz) * uz)
+            if w < 0.0:
+                e_slip[k] -= w
+    fs[k, 0] = fx
+    fs[k, 1] = fy
+    fs[k, 2] = fz
+    fn[k] = fnew
+    tx = fnew * nx + fx
+    ty = fnew * ny + fy
+    tz = fnew * nz + fz
+    beta_n = p[P_BETA_N]
+    beta_s = p[P_BETA_S]
+    if beta_n > 0.0 or beta_s > 0.0:
+        mode = p[P_DP_MODE]
+        fdn = -2.0 * beta_n * math.sqrt(mass_c * kn) * ddn / dt
+        if (mode == 1.0 or mode == 3.0) and not bonded and fnew + fdn < 0.0:
+            fdn = -fnew
+        cs = 2.0 * beta_s * math.sqrt(mass_c * ks) / dt
+        if (mode == 2.0 or mode == 3.0) and slip:
+            cs = 0.0
+        fdx = -cs * dsx
+        fdy = -cs * dsy
+        fdz = -cs * dsz
+        e_dash[k] -= fdn * ddn + fdx * dsx + fdy * dsy + fdz * dsz
+        tx += fdn * nx + fdx
+        ty += fdn * ny + fdy
+        tz += fdn * nz + fdz
+    flag |= F_ACTIVE
+    if slip:
+        flag |= F_SLIP
+    else:
+        flag &= ~F_SLIP
+    cflag[k] = flag
+    return tx, ty, tz

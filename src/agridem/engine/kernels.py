@@ -1,0 +1,590 @@
+"""The numba kernels of one DEM cycle (physics.md 4.1).
+
+A cycle is three passes over flat arrays:
+
+1. :func:`pair_forces` - every ball-ball candidate pair, in parallel: geometry,
+   relative motion, contact laws; the pair's force is stored once.
+2. :func:`advance_balls` - every ball, in parallel: gather its pair forces in a
+   fixed order, resolve and compute its wall contacts, add gravity, apply local
+   damping, kick and drift. Each wall contact belongs to one ball, so nothing
+   is written by two threads and the result is independent of the thread count.
+3. :func:`advance_walls` - serial and small: sum the loads on every wall, run
+   the servos, move the walls.
+
+:func:`run_cycles` strings these together for many steps without returning to
+Python, and stops early when the Verlet list must be rebuilt.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from agridem.engine.contact import (
+    F_ACTIVE,
+    F_NORMAL,
+    MODEL_PBOND,
+    P_KN,
+    P_MODEL,
+    linear_law,
+)
+from agridem.engine.geometry import CYLINDER, DISK, PLANE, TRIANGLE, piece_contact
+from agridem.engine.pbond import BONDED, bond_law
+
+CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
+
+
+PAIR_CHUNK = 1024
+
+
+@njit(cache=True, parallel=True)
+def pair_forces(B, C, props, dt):
+    """Forces of all ball-ball candidate pairs (stored on end2 in ``C.force``).
+
+    The parallel loop only hands out chunks: numba does not write back through
+    NamedTuple fields inside a prange body, so the work lives in a plain function.
+    """
+    m = C.pi.shape[0]
+    for c in prange((m + PAIR_CHUNK - 1) // PAIR_CHUNK):
+        _pair_chunk(B, C, props, dt, c * PAIR_CHUNK, min(m, (c + 1) * PAIR_CHUNK))
+
+
+@njit(cache=True)
+def _pair_chunk(B, C, props, dt, k0, k1):
+    m = C.pi.shape[0]
+    has_bonds = C.bstate.shape[0] == m and m > 0
+    for k in range(k0, k1):
+        i = C.pi[k]
+        j = C.pj[k]
+        dx = B.pos[j, 0] - B.pos[i, 0]
+        dy = B.pos[j, 1] - B.pos[i, 1]
+        dz = B.pos[j, 2] - B.pos[i, 2]
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        ri = B.radius[i]
+        rj = B.radius[j]
+        gap = dist - ri - rj
+        p = props[B.material[i], B.material[j]]
+        bonded = has_bonds and C.bstate[k] == BONDED
+        if (gap > p[6] and not bonded) or dist == 0.0:
+            # p[6] is the reference gap; an inactive contact carries nothing.
+            if C.cflag[k] != 0:
+                linear_law(k, C.fs, C.fn, C.nold, C.cflag, C.e_slip, C.e_dash, p, gap,
+                           0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, dt, False)
+                C.cflag[k] = 0
+            C.force[k, 0] = 0.0
+            C.force[k, 1] = 0.0
+            C.force[k, 2] = 0.0
+            C.arm[k, 0] = 0.0
+            C.arm[k, 1] = 0.0
+            continue
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        ai = ri + 0.5 * gap
+        aj = rj + 0.5 * gap
+        # Contact-point velocities: u = v + w x r, r = +ai n (end1), -aj n (end2).
+        wi0 = B.spin[i, 0]
+        wi1 = B.spin[i, 1]
+        wi2 = B.spin[i, 2]
+        wj0 = B.spin[j, 0]
+        wj1 = B.spin[j, 1]
+        wj2 = B.spin[j, 2]
+        u1x = B.vel[i, 0] + ai * (wi1 * nz - wi2 * ny)
+        u1y = B.vel[i, 1] + ai * (wi2 * nx - wi0 * nz)
+        u1z = B.vel[i, 2] + ai * (wi0 * ny - wi1 * nx)
+        u2x = B.vel[j, 0] - aj * (wj1 * nz - wj2 * ny)
+        u2y = B.vel[j, 1] - aj * (wj2 * nx - wj0 * nz)
+        u2z = B.vel[j, 2] - aj * (wj0 * ny - wj1 * nx)
+        ddx = (u2x - u1x) * dt
+        ddy = (u2y - u1y) * dt
+        ddz = (u2z - u1z) * dt
+        twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+        mass_c = 1.0 / (B.inv_mass[i] + B.inv_mass[j])
+        fx, fy, fz = linear_law(k, C.fs, C.fn, C.nold, C.cflag, C.e_slip, C.e_dash, p, gap,
+                                nx, ny, nz, ddx, ddy, ddz, twist, mass_c, dt, bonded)
+        if bonded and p[P_MODEL] == MODEL_PBOND:
+            bx, by, bz = bond_law(k, C, p, ri, rj, nx, ny, nz, ddx, ddy, ddz,
+                                  (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
+            fx += bx
+            fy += by
+            fz += bz
+        C.force[k, 0] = fx
+        C.force[k, 1] = fy
+        C.force[k, 2] = fz
+        C.arm[k, 0] = ai
+        C.arm[k, 1] = aj
+        C.nold[k, 0] = nx
+        C.nold[k, 1] = ny
+        C.nold[k, 2] = nz
+        C.cflag[k] |= F_NORMAL
+
+
+@njit(cache=True, inline="always")
+def _wall_point_velocity(Wl, w, x, y, z):
+    cx = x - Wl.center[w, 0]
+    cy = y - Wl.center[w, 1]
+    cz = z - Wl.center[w, 2]
+    s0 = Wl.spin[w, 0]
+    s1 = Wl.spin[w, 1]
+    s2 = Wl.spin[w, 2]
+    return (Wl.velocity[w, 0] + s1 * cz - s2 * cy,
+            Wl.velocity[w, 1] + s2 * cx - s0 * cz,
+            Wl.velocity[w, 2] + s0 * cy - s1 * cx)
+
+
+@njit(cache=True, inline="always")
+def _shares_vertices(Wl, p_a, p_b, feature_a):
+    """Does facet ``p_b`` contain the edge or vertex ``feature_a`` of facet ``p_a``?"""
+    if feature_a >= 4:
+        v = Wl.pvid[p_a, feature_a - 4]
+        return Wl.pvid[p_b, 0] == v or Wl.pvid[p_b, 1] == v or Wl.pvid[p_b, 2] == v
+    va = Wl.pvid[p_a, feature_a - 1]
+    vb = Wl.pvid[p_a, feature_a % 3]
+    hit = 0
+    for c in range(3):
+        if Wl.pvid[p_b, c] == va or Wl.pvid[p_b, c] == vb:
+            hit += 1
+    return hit == 2
+
+
+@njit(cache=True)
+def _resolve_facets(WC, Wl, props, mat, b0, b1, radius):
+    """One contact per closest point of a mesh wall (physics.md 1.1, A-4).
+
+    Within one ball's candidates ``b0:b1``: an edge or vertex contact is dropped
+    when a facet that shares that edge/vertex touches the ball on its face or on
+    another edge; contacts of one wall with the same closest point are merged
+    into one. When the surviving contact is not the one that carried the
+    history, the history moves to it (the law then rotates it into the new
+    plane).
+    """
+    for a in range(b0, b1):
+        pa = WC.piece[a]
+        if WC.keep[a] == 0 or Wl.ptype[pa] != TRIANGLE:
+            continue
+        wa = Wl.pwall[pa]
+        for b in range(b0, b1):
+            if b == a or WC.keep[b] == 0:
+                continue
+            pb = WC.piece[b]
+            if Wl.ptype[pb] != TRIANGLE or Wl.pwall[pb] != wa:
+                continue
+            same = (abs(WC.q[a, 0] - WC.q[b, 0]) + abs(WC.q[a, 1] - WC.q[b, 1])
+                    + abs(WC.q[a, 2] - WC.q[b, 2])) <= 1e-12 * radius
+            fa = WC.feature[a]
+            fb = WC.feature[b]
+            drop_a = False
+            if same:
+                # Keep the one that carried history, else the lower index.
+                a_hist = (WC.cflag[a] & F_ACTIVE) != 0
+                b_hist = (WC.cflag[b] & F_ACTIVE) != 0
+                drop_a = (b_hist and not a_hist) or (a_hist == b_hist and b < a)
+            elif fa != 0 and _shares_vertices(Wl, pa, pb, fa):
+                drop_a = fb == 0 or fb < 4
+            if drop_a:
+                WC.keep[a] = 0
+                if (WC.cflag[a] & F_ACTIVE) and not (WC.cflag[b] & F_ACTIVE):
+                    WC.fs[b, :] = WC.fs[a, :]
+                    WC.fn[b] = WC.fn[a]
+                    WC.nold[b, :] = WC.nold[a, :]
+                    WC.cflag[b] = WC.cflag[a]
+                break
+
+
+@njit(cache=True, parallel=True)
+def advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max):
+    """Gather forces, compute wall contacts, damp, kick and drift every ball.
+
+    ``chunk_max[c, 0]`` receives the largest squared displacement since the
+    last build in chunk ``c``, ``chunk_max[c, 1]`` a non-finite flag.
+    """
+    n = B.pos.shape[0]
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c)
+
+
+@njit(cache=True)
+def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
+    n = B.pos.shape[0]
+    has_moment = C.mbb.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
+    dmax = 0.0
+    bad = 0.0
+    for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+        m = B.mass[i]
+        fx = m * gravity[0]
+        fy = m * gravity[1]
+        fz = m * gravity[2]
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        # Pairs where i is end1: force -F at arm ai along +n.
+        for k in range(C.row_ptr[i], C.row_ptr[i + 1]):
+            gx = C.force[k, 0]
+            gy = C.force[k, 1]
+            gz = C.force[k, 2]
+            a = C.arm[k, 0]
+            nx = C.nold[k, 0]
+            ny = C.nold[k, 1]
+            nz = C.nold[k, 2]
+            fx -= gx
+            fy -= gy
+            fz -= gz
+            tx -= a * (ny * gz - nz * gy)
+            ty -= a * (nz * gx - nx * gz)
+            tz -= a * (nx * gy - ny * gx)
+            if has_moment and C.bstate[k] == BONDED:
+                tx -= C.mbt[k] * nx + C.mbb[k, 0]
+                ty -= C.mbt[k] * ny + C.mbb[k, 1]
+                tz -= C.mbt[k] * nz + C.mbb[k, 2]
+        # Pairs where i is end2: force +F at arm aj along -n.
+        for q in range(C.col_ptr[i], C.col_ptr[i + 1]):
+            k = C.col_idx[q]
+            gx = C.force[k, 0]
+            gy = C.force[k, 1]
+            gz = C.force[k, 2]
+            a = C.arm[k, 1]
+            nx = C.nold[k, 0]
+            ny = C.nold[k, 1]
+            nz = C.nold[k, 2]
+            fx += gx
+            fy += gy
+            fz += gz
+            tx -= a * (ny * gz - nz * gy)
+            ty -= a * (nz * gx - nx * gz)
+            tz -= a * (nx * gy - ny * gx)
+            if has_moment and C.bstate[k] == BONDED:
+                tx += C.mbt[k] * nx + C.mbb[k, 0]
+                ty += C.mbt[k] * ny + C.mbb[k, 1]
+                tz += C.mbt[k] * nz + C.mbb[k, 2]
+        # Wall contacts of ball i.
+        w0 = WC.row_ptr[i]
+        w1 = WC.row_ptr[i + 1]
+        if w1 > w0:
+            x = B.pos[i, 0]
+            y = B.pos[i, 1]
+            z = B.pos[i, 2]
+            r = B.radius[i]
+            meshes = False
+            for k in range(w0, w1):
+                pc = WC.piece[k]
+                qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
+                    Wl.ptype[pc], Wl.geom[pc], Wl.pflags[pc], x, y, z, r)
+                WC.q[k, 0] = qx
+                WC.q[k, 1] = qy
+                WC.q[k, 2] = qz
+                WC.nrm[k, 0] = nx
+                WC.nrm[k, 1] = ny
+                WC.nrm[k, 2] = nz
+                WC.gap[k] = gap
+                WC.feature[k] = feat
+                pw = props[B.material[i], Wl.material[Wl.pwall[pc]]]
+                WC.keep[k] = 1 if (ok and gap <= pw[6]) else 0
+                if Wl.ptype[pc] == TRIANGLE:
+                    meshes = True
+            if meshes:
+                _resolve_facets(WC, Wl, props, B.material[i], w0, w1, r)
+            for k in range(w0, w1):
+                pc = WC.piece[k]
+                w = Wl.pwall[pc]
+                pw = props[B.material[i], Wl.material[w]]
+                if WC.keep[k] == 0:
+                    if WC.cflag[k] != 0:
+                        linear_law(k, WC.fs, WC.fn, WC.nold, WC.cflag, WC.e_slip, WC.e_dash,
+                                   pw, 1e300, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, dt,
+                                   False)
+                        WC.cflag[k] = 0
+                    WC.force[k, 0] = 0.0
+                    WC.force[k, 1] = 0.0
+                    WC.force[k, 2] = 0.0
+                    WC.arm[k] = 0.0
+                    continue
+                nx = WC.nrm[k, 0]
+                ny = WC.nrm[k, 1]
+                nz = WC.nrm[k, 2]
+                gap = WC.gap[k]
+                a = r + 0.5 * gap
+                cx = x + a * nx
+                cy = y + a * ny
+                cz = z + a * nz
+                w0x = B.spin[i, 0]
+                w0y = B.spin[i, 1]
+                w0z = B.spin[i, 2]
+                u1x = B.vel[i, 0] + a * (w0y * nz - w0z * ny)
+                u1y = B.vel[i, 1] + a * (w0z * nx - w0x * nz)
+                u1z = B.vel[i, 2] + a * (w0x * ny - w0y * nx)
+                u2x, u2y, u2z = _wall_point_velocity(Wl, w, cx, cy, cz)
+                twist = 0.5 * ((w0x + Wl.spin[w, 0]) * nx + (w0y + Wl.spin[w, 1]) * ny
+                               + (w0z + Wl.spin[w, 2]) * nz) * dt
+                gx, gy, gz = linear_law(k, WC.fs, WC.fn, WC.nold, WC.cflag, WC.e_slip,
+                                        WC.e_dash, pw, gap, nx, ny, nz, (u2x - u1x) * dt,
+                                        (u2y - u1y) * dt, (u2z - u1z) * dt, twist,
+                                        1.0 / B.inv_mass[i], dt, False)
+                WC.nold[k, 0] = nx
+                WC.nold[k, 1] = ny
+                WC.nold[k, 2] = nz
+                WC.cflag[k] |= F_NORMAL
+                WC.force[k, 0] = gx
+                WC.force[k, 1] = gy
+                WC.force[k, 2] = gz
+                WC.arm[k] = a
+                WC.point[k, 0] = cx
+                WC.point[k, 1] = cy
+                WC.point[k, 2] = cz
+                WC.e_work[k] -= (gx * u2x + gy * u2y + gz * u2z) * dt
+                fx -= gx
+                fy -= gy
+                fz -= gz
+                tx -= a * (ny * gz - nz * gy)
+                ty -= a * (nz * gx - nx * gz)
+                tz -= a * (nx * gy - ny * gx)
+        B.force[i, 0] = fx
+        B.force[i, 1] = fy
+        B.force[i, 2] = fz
+        B.torque[i, 0] = tx
+        B.torque[i, 1] = ty
+        B.torque[i, 2] = tz
+        # Local damping (physics.md 3.1, sign from the mid-step velocity, A-11), kick, drift.
+        alpha = B.damping[i]
+        im = B.inv_mass[i]
+        ii = B.inv_inertia[i]
+        fixed = B.fixed[i]
+        ed = 0.0
+        for d in range(3):
+            f = B.force[i, d]
+            v = B.vel[i, d]
+            if alpha > 0.0:
+                vm = v + 0.5 * dt * f * im
+                if vm > 0.0:
+                    fdamp = -alpha * abs(f)
+                elif vm < 0.0:
+                    fdamp = alpha * abs(f)
+                else:
+                    fdamp = 0.0
+            else:
+                fdamp = 0.0
+            acc = (f + fdamp) * im
+            if fixed & (1 << d):
+                acc = 0.0
+            vn = v + dt * acc
+            ed -= fdamp * 0.5 * (v + vn) * dt
+            B.accel[i, d] = acc
+            B.vel[i, d] = vn
+            B.pos[i, d] += dt * vn
+            t = B.torque[i, d]
+            s = B.spin[i, d]
+            if alpha > 0.0:
+                sm = s + 0.5 * dt * t * ii
+                if sm > 0.0:
+                    tdamp = -alpha * abs(t)
+                elif sm < 0.0:
+                    tdamp = alpha * abs(t)
+                else:
+                    tdamp = 0.0
+            else:
+                tdamp = 0.0
+            aa = (t + tdamp) * ii
+            if fixed & (8 << d):
+                aa = 0.0
+            sn = s + dt * aa
+            ed -= tdamp * 0.5 * (s + sn) * dt
+            B.ang_accel[i, d] = aa
+            B.spin[i, d] = sn
+        B.e_damp[i] += ed
+        ex = B.pos[i, 0] - B.pos_build[i, 0]
+        ey = B.pos[i, 1] - B.pos_build[i, 1]
+        ez = B.pos[i, 2] - B.pos_build[i, 2]
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 > dmax:
+            dmax = d2
+        elif not (d2 <= dmax):
+            bad = 1.0
+    chunk_max[c, 0] = dmax
+    chunk_max[c, 1] = bad
+
+
+@njit(cache=True, inline="always")
+def quat_rotate(q, vx, vy, vz):
+    """Rotate a vector by the unit quaternion ``q`` = (w, x, y, z)."""
+    w = q[0]
+    x = q[1]
+    y = q[2]
+    z = q[3]
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty),
+            vy + w * ty + (z * tx - x * tz),
+            vz + w * tz + (x * ty - y * tx))
+
+
+@njit(cache=True)
+def update_wall_geometry(Wl):
+    """Place every piece and key point at its wall's current pose."""
+    for p in range(Wl.ptype.shape[0]):
+        w = Wl.pwall[p]
+        q = Wl.quat[w]
+        ref = Wl.geom_ref[p]
+        out = Wl.geom[p]
+        t = Wl.ptype[p]
+        npts = 3 if t == TRIANGLE else 1
+        for a in range(npts):
+            vx, vy, vz = quat_rotate(q, ref[3 * a] - Wl.center_ref[w, 0],
+                                     ref[3 * a + 1] - Wl.center_ref[w, 1],
+                                     ref[3 * a + 2] - Wl.center_ref[w, 2])
+            out[3 * a] = Wl.center[w, 0] + vx
+            out[3 * a + 1] = Wl.center[w, 1] + vy
+            out[3 * a + 2] = Wl.center[w, 2] + vz
+        # Direction (plane/disk normal, cylinder axis, facet normal).
+        o = 9 if t == TRIANGLE else 3
+        vx, vy, vz = quat_rotate(q, ref[o], ref[o + 1], ref[o + 2])
+        out[o] = vx
+        out[o + 1] = vy
+        out[o + 2] = vz
+        if t != TRIANGLE:
+            for a in range(6, 12):
+                out[a] = ref[a]
+
+
+@njit(cache=True)
+def wall_key_displacement(Wl):
+    """Largest displacement of any wall key point since the last build."""
+    dmax = 0.0
+    for k in range(Wl.kp_wall.shape[0]):
+        w = Wl.kp_wall[k]
+        vx, vy, vz = quat_rotate(Wl.quat[w], Wl.kp_ref[k, 0] - Wl.center_ref[w, 0],
+                                 Wl.kp_ref[k, 1] - Wl.center_ref[w, 1],
+                                 Wl.kp_ref[k, 2] - Wl.center_ref[w, 2])
+        ex = Wl.center[w, 0] + vx - Wl.kp_build[k, 0]
+        ey = Wl.center[w, 1] + vy - Wl.kp_build[k, 1]
+        ez = Wl.center[w, 2] + vz - Wl.kp_build[k, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if d > dmax:
+            dmax = d
+    return dmax
+
+
+@njit(cache=True)
+def sum_wall_loads(WC, Wl, B, props):
+    """Total force, torque about the centre, contact count and stiffness per wall."""
+    nw = Wl.material.shape[0]
+    for w in range(nw):
+        Wl.force[w, :] = 0.0
+        Wl.torque[w, :] = 0.0
+        Wl.n_contacts[w] = 0
+        Wl.sum_kn[w] = 0.0
+    for k in range(WC.ball.shape[0]):
+        if WC.keep[k] == 0 or (WC.cflag[k] & F_ACTIVE) == 0:
+            continue
+        w = Wl.pwall[WC.piece[k]]
+        gx = WC.force[k, 0]
+        gy = WC.force[k, 1]
+        gz = WC.force[k, 2]
+        Wl.force[w, 0] += gx
+        Wl.force[w, 1] += gy
+        Wl.force[w, 2] += gz
+        rx = WC.point[k, 0] - Wl.center[w, 0]
+        ry = WC.point[k, 1] - Wl.center[w, 1]
+        rz = WC.point[k, 2] - Wl.center[w, 2]
+        Wl.torque[w, 0] += ry * gz - rz * gy
+        Wl.torque[w, 1] += rz * gx - rx * gz
+        Wl.torque[w, 2] += rx * gy - ry * gx
+        Wl.n_contacts[w] += 1
+        Wl.sum_kn[w] += props[B.material[WC.ball[k]], Wl.material[w], P_KN]
+
+
+@njit(cache=True)
+def advance_walls(WC, Wl, B, props, dt):
+    """Measure wall loads, update servos (physics.md 6), move walls."""
+    sum_wall_loads(WC, Wl, B, props)
+    nw = Wl.material.shape[0]
+    for w in range(nw):
+        if Wl.servo_on[w]:
+            nx = Wl.servo_dir[w, 0]
+            ny = Wl.servo_dir[w, 1]
+            nz = Wl.servo_dir[w, 2]
+            area = Wl.servo_area[w]
+            sigma = -(Wl.force[w, 0] * nx + Wl.force[w, 1] * ny + Wl.force[w, 2] * nz) / area
+            vmax = Wl.servo_vmax[w]
+            if Wl.n_contacts[w] > 0 and Wl.sum_kn[w] > 0.0:
+                gain = Wl.servo_gain[w] * area / (Wl.sum_kn[w] * dt)
+                u = gain * (sigma - Wl.servo_target[w])
+                if u > vmax:
+                    u = vmax
+                elif u < -vmax:
+                    u = -vmax
+            else:
+                u = -vmax
+            # Replace the velocity component along the servo normal, keep the rest.
+            vn = Wl.velocity[w, 0] * nx + Wl.velocity[w, 1] * ny + Wl.velocity[w, 2] * nz
+            Wl.velocity[w, 0] += (-u - vn) * nx
+            Wl.velocity[w, 1] += (-u - vn) * ny
+            Wl.velocity[w, 2] += (-u - vn) * nz
+    moved = False
+    for w in range(nw):
+        for d in range(3):
+            Wl.center[w, d] += dt * Wl.velocity[w, d]
+        sx = Wl.spin[w, 0] * dt
+        sy = Wl.spin[w, 1] * dt
+        sz = Wl.spin[w, 2] * dt
+        ang = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if Wl.velocity[w, 0] != 0.0 or Wl.velocity[w, 1] != 0.0 or Wl.velocity[w, 2] != 0.0:
+            moved = True
+        if ang > 0.0:
+            moved = True
+            h = 0.5 * ang
+            s = math.sin(h) / ang
+            dw = math.cos(h)
+            dx = sx * s
+            dy = sy * s
+            dz = sz * s
+            q = Wl.quat[w]
+            qw = dw * q[0] - dx * q[1] - dy * q[2] - dz * q[3]
+            qx = dw * q[1] + dx * q[0] + dy * q[3] - dz * q[2]
+            qy = dw * q[2] - dx * q[3] + dy * q[0] + dz * q[1]
+            qz = dw * q[3] + dx * q[2] - dy * q[1] + dz * q[0]
+            nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            q[0] = qw / nq
+            q[1] = qx / nq
+            q[2] = qy / nq
+            q[3] = qz / nq
+    if moved:
+        update_wall_geometry(Wl)
+        return wall_key_displacement(Wl)
+    return 0.0
+
+
+@njit(cache=True)
+def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_disp):
+    """Run up to ``nsteps`` cycles; stop after a step that needs a neighbour rebuild.
+
+    Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
+    2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
+    since the last build between calls.
+    """
+    nchunks = chunk_max.shape[0]
+    for s in range(nsteps):
+        pair_forces(B, C, props, dt)
+        advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max)
+        dw = advance_walls(WC, Wl, B, props, dt)
+        if dw > 0.0:
+            wall_disp[0] = dw
+        dmax2 = 0.0
+        bad = 0.0
+        for c in range(nchunks):
+            if chunk_max[c, 0] > dmax2:
+                dmax2 = chunk_max[c, 0]
+            if chunk_max[c, 1] > bad:
+                bad = chunk_max[c, 1]
+        if bad > 0.0:
+            return s + 1, 2
+        dmax = math.sqrt(dmax2)
+        if 2.0 * dmax > skin or dmax + wall_disp[0] > skin:
+            return s + 1, 1
+    return nsteps, 0
+
+
+def chunk_buffer(n: int) -> np.ndarray:
+    return np.zeros((max(1, (n + CHUNK - 1) // CHUNK), 2))

@@ -1,0 +1,174 @@
+"""Reductions that describe the state: equilibrium ratios, energies, contact counts.
+
+All run in a fixed order (serial loops over arrays), so a monitor gives the same
+bits whatever the thread count.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from agridem.engine.contact import F_ACTIVE, P_KN, P_KS
+from agridem.engine.pbond import BONDED, bond_energy
+
+
+@njit(cache=True)
+def contact_force_stats(B, C, WC):
+    """(sum of |F| over active contacts, pp contacts, wall contacts)."""
+    total = 0.0
+    npp = 0
+    npw = 0
+    has_bonds = C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
+    for k in range(C.pi.shape[0]):
+        if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
+            f = C.force[k]
+            total += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+            npp += 1
+    for k in range(WC.ball.shape[0]):
+        if WC.keep[k] and (WC.cflag[k] & F_ACTIVE):
+            f = WC.force[k]
+            total += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+            npw += 1
+    return total, npp, npw
+
+
+@njit(cache=True)
+def unbalanced_stats(B, gravity):
+    """(sum U_b, max U_b, sum A_b-less-contacts, max U_b/A_b, free balls)."""
+    s = 0.0
+    mx = 0.0
+    nfree = 0
+    for i in range(B.pos.shape[0]):
+        if B.fixed[i] & 7 == 7:
+            continue
+        f = B.force[i]
+        u = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        s += u
+        if u > mx:
+            mx = u
+        nfree += 1
+    return s, mx, nfree
+
+
+@njit(cache=True)
+def applied_force_stats(B, C, WC, gravity):
+    """PFC 5 ratio denominators: per-ball applied force A_b (physics.md 5)."""
+    n = B.pos.shape[0]
+    applied = np.zeros(n)
+    g = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
+    for i in range(n):
+        applied[i] = B.mass[i] * g
+    for k in range(C.pi.shape[0]):
+        f = C.force[k]
+        a = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        applied[C.pi[k]] += a
+        applied[C.pj[k]] += a
+    for k in range(WC.ball.shape[0]):
+        if WC.keep[k]:
+            f = WC.force[k]
+            applied[WC.ball[k]] += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+    return applied
+
+
+@njit(cache=True)
+def strain_energy(B, C, WC, Wl, props):
+    e = 0.0
+    has_bonds = C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
+    for k in range(C.pi.shape[0]):
+        p = props[B.material[C.pi[k]], B.material[C.pj[k]]]
+        if C.cflag[k] & F_ACTIVE:
+            if p[P_KN] > 0.0:
+                e += 0.5 * C.fn[k] ** 2 / p[P_KN]
+            if p[P_KS] > 0.0:
+                e += 0.5 * (C.fs[k, 0] ** 2 + C.fs[k, 1] ** 2 + C.fs[k, 2] ** 2) / p[P_KS]
+        if has_bonds and C.bstate[k] == BONDED:
+            e += bond_energy(p, B.radius[C.pi[k]], B.radius[C.pj[k]], C.fbn[k], C.fbs[k, 0],
+                             C.fbs[k, 1], C.fbs[k, 2], C.mbt[k], C.mbb[k, 0], C.mbb[k, 1],
+                             C.mbb[k, 2])
+    for k in range(WC.ball.shape[0]):
+        if WC.keep[k] and (WC.cflag[k] & F_ACTIVE):
+            p = props[B.material[WC.ball[k]], Wl.material[Wl.pwall[WC.piece[k]]]]
+            if p[P_KN] > 0.0:
+                e += 0.5 * WC.fn[k] ** 2 / p[P_KN]
+            if p[P_KS] > 0.0:
+                e += 0.5 * (WC.fs[k, 0] ** 2 + WC.fs[k, 1] ** 2 + WC.fs[k, 2] ** 2) / p[P_KS]
+    return e
+
+
+@njit(cache=True)
+def full_step_energies(B, gravity, dt):
+    """Kinetic and gravitational energy at the last force evaluation (step n).
+
+    After a step the arrays hold x^{n+1}, v^{n+1/2}, a^n; the full-step values
+    are v^n = v^{n+1/2} - dt/2 a^n and x^n = x^{n+1} - dt v^{n+1/2}.
+    """
+    ke = 0.0
+    pot = 0.0
+    for i in range(B.pos.shape[0]):
+        mi = 1.0 / B.inv_mass[i]
+        ii = 1.0 / B.inv_inertia[i]
+        for d in range(3):
+            v = B.vel[i, d] - 0.5 * dt * B.accel[i, d]
+            w = B.spin[i, d] - 0.5 * dt * B.ang_accel[i, d]
+            ke += 0.5 * mi * v * v + 0.5 * ii * w * w
+            x = B.pos[i, d] - dt * B.vel[i, d]
+            pot -= B.mass[i] * gravity[d] * x
+    return ke, pot
+
+
+@njit(cache=True)
+def timestep_estimate(B, C, WC, Wl, props):
+    """Per-body, per-axis stiffness bound of physics.md 4.3 (without safety factor).
+
+    Returns ``inf`` when no ball has an active contact.
+    """
+    n = B.pos.shape[0]
+    kt = np.zeros((n, 3))
+    kr = np.zeros((n, 3))
+    for k in range(C.pi.shape[0]):
+        if not (C.cflag[k] & F_ACTIVE):
+            continue
+        i = C.pi[k]
+        j = C.pj[k]
+        p = props[B.material[i], B.material[j]]
+        kn = _eff(p[P_KN], p[3])
+        ks = _eff(p[P_KS], p[4])
+        for d in range(3):
+            nd2 = C.nold[k, d] ** 2
+            t = kn * nd2 + ks * (1.0 - nd2)
+            kt[i, d] += t
+            kt[j, d] += t
+            kr[i, d] += ks * C.arm[k, 0] ** 2 * (1.0 - nd2)
+            kr[j, d] += ks * C.arm[k, 1] ** 2 * (1.0 - nd2)
+    for k in range(WC.ball.shape[0]):
+        if not (WC.keep[k] and (WC.cflag[k] & F_ACTIVE)):
+            continue
+        i = WC.ball[k]
+        p = props[B.material[i], Wl.material[Wl.pwall[WC.piece[k]]]]
+        kn = _eff(p[P_KN], p[3])
+        ks = _eff(p[P_KS], p[4])
+        for d in range(3):
+            nd2 = WC.nold[k, d] ** 2
+            kt[i, d] += kn * nd2 + ks * (1.0 - nd2)
+            kr[i, d] += ks * WC.arm[k] ** 2 * (1.0 - nd2)
+    best = np.inf
+    for i in range(n):
+        m = 1.0 / B.inv_mass[i]
+        inertia = 1.0 / B.inv_inertia[i]
+        for d in range(3):
+            if kt[i, d] > 0.0:
+                best = min(best, math.sqrt(m / kt[i, d]))
+            if kr[i, d] > 0.0:
+                best = min(best, math.sqrt(inertia / kr[i, d]))
+    return best
+
+
+@njit(cache=True, inline="always")
+def _eff(k, beta):
+    """Stiffness inflated for a dashpot (physics.md 1.6)."""
+    if beta <= 0.0:
+        return k
+    s = math.sqrt(1.0 + beta * beta) - beta
+    return k / (s * s)

@@ -1,0 +1,426 @@
+"""Neighbour search: cell-linked lists feeding a Verlet candidate list (physics.md 9.4).
+
+A build bins the balls into a uniform grid of cells no smaller than the largest
+diameter plus the skin, lists every pair whose surface gap is below the skin
+(plus every pair still holding an intact bond), sorts each ball's row, and
+carries contact history across by a sorted merge of the old and new rows.
+Ball-wall candidates are found the same way, with mesh facets binned into
+their own grid. The cost is O(N) per build; builds happen only when some ball
+or wall has moved far enough to invalidate the list (the Verlet criterion in
+:func:`agridem.engine.kernels.run_cycles`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from agridem.engine.arrays import Balls, Pairs, WallContacts, Walls
+from agridem.engine.geometry import TRIANGLE, piece_contact
+from agridem.engine.pbond import BONDED
+
+MAX_CELLS_PER_BALL = 8
+
+
+@njit(cache=True)
+def _grid(pos, cell_size):
+    n = pos.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for d in range(3):
+        lo[d] = pos[0, d]
+        hi[d] = pos[0, d]
+    for i in range(n):
+        for d in range(3):
+            if pos[i, d] < lo[d]:
+                lo[d] = pos[i, d]
+            if pos[i, d] > hi[d]:
+                hi[d] = pos[i, d]
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        dims[d] = max(1, int((hi[d] - lo[d]) / cell_size) + 1)
+    return lo, dims
+
+
+@njit(cache=True, inline="always")
+def _cell_of(x, y, z, lo, cs, dims):
+    cx = min(max(int((x - lo[0]) / cs), 0), dims[0] - 1)
+    cy = min(max(int((y - lo[1]) / cs), 0), dims[1] - 1)
+    cz = min(max(int((z - lo[2]) / cs), 0), dims[2] - 1)
+    return cx, cy, cz
+
+
+@njit(cache=True)
+def bin_balls(pos, lo, cs, dims):
+    """Counting sort of the balls into cells: ``order[cell_start[c]:cell_start[c+1]]``."""
+    n = pos.shape[0]
+    ncell = dims[0] * dims[1] * dims[2]
+    cell_start = np.zeros(ncell + 1, np.int64)
+    cell = np.empty(n, np.int64)
+    for i in range(n):
+        cx, cy, cz = _cell_of(pos[i, 0], pos[i, 1], pos[i, 2], lo, cs, dims)
+        c = (cz * dims[1] + cy) * dims[0] + cx
+        cell[i] = c
+        cell_start[c + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = cell[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return cell_start, order
+
+
+@njit(cache=True, inline="always")
+def _is_candidate(pos, radius, i, j, margin):
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    dz = pos[j, 2] - pos[i, 2]
+    reach = radius[i] + radius[j] + margin
+    return dx * dx + dy * dy + dz * dz < reach * reach
+
+
+@njit(cache=True, parallel=True)
+def _pair_rows(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj):
+    """Count (``pj`` empty) or fill (``row_ptr`` given) the candidate rows."""
+    n = pos.shape[0]
+    counts = np.zeros(n, np.int64)
+    for i in prange(n):
+        counts[i] = _pair_row(pos, radius, lo, cs, dims, cell_start, order, margin, old,
+                              row_ptr, pj, i)
+    return counts
+
+
+@njit(cache=True)
+def _pair_row(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj, i):
+    fill = pj.shape[0] > 0
+    has_bonds = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
+    cx, cy, cz = _cell_of(pos[i, 0], pos[i, 1], pos[i, 2], lo, cs, dims)
+    cnt = 0
+    base = row_ptr[i] if fill else 0
+    for zz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+        for yy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+            for xx in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+                c = (zz * dims[1] + yy) * dims[0] + xx
+                for q in range(cell_start[c], cell_start[c + 1]):
+                    j = order[q]
+                    if j > i and _is_candidate(pos, radius, i, j, margin):
+                        if fill:
+                            pj[base + cnt] = j
+                        cnt += 1
+    if has_bonds and i < old.row_ptr.shape[0] - 1:
+        # An intact bond keeps its pair in the list however far it stretches.
+        for k in range(old.row_ptr[i], old.row_ptr[i + 1]):
+            j = old.pj[k]
+            if old.bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
+                if fill:
+                    pj[base + cnt] = j
+                cnt += 1
+    if fill:
+        # Insertion sort: rows are short and nearly sorted by cell order.
+        for a in range(base + 1, base + cnt):
+            v = pj[a]
+            b = a - 1
+            while b >= base and pj[b] > v:
+                pj[b + 1] = pj[b]
+                b -= 1
+            pj[b + 1] = v
+    return cnt
+
+
+@njit(cache=True, parallel=True)
+def _merge_pairs(old, new, dropped):
+    """Carry contact state from ``old`` to ``new`` rows with a two-pointer merge.
+
+    ``dropped[i]`` receives the dissipated energies of row ``i``'s contacts that
+    leave the list (slip, dashpot, bond breakage), so the ledger keeps them.
+    """
+    n = new.row_ptr.shape[0] - 1
+    for i in prange(n):
+        _merge_pair_row(old, new, dropped, i)
+
+
+@njit(cache=True)
+def _merge_pair_row(old, new, dropped, i):
+    nold_rows = old.row_ptr.shape[0] - 1
+    bonds_old = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
+    bonds_new = new.bstate.shape[0] == new.pi.shape[0] and new.pi.shape[0] > 0
+    b = new.row_ptr[i]
+    b1 = new.row_ptr[i + 1]
+    for k in range(b, b1):
+        new.pi[k] = i
+    if i >= nold_rows:
+        return
+    a = old.row_ptr[i]
+    a1 = old.row_ptr[i + 1]
+    es = 0.0
+    ed = 0.0
+    eb = 0.0
+    while a < a1:
+        ja = old.pj[a]
+        while b < b1 and new.pj[b] < ja:
+            b += 1
+        if b < b1 and new.pj[b] == ja:
+            new.fs[b, :] = old.fs[a, :]
+            new.fn[b] = old.fn[a]
+            new.nold[b, :] = old.nold[a, :]
+            new.cflag[b] = old.cflag[a]
+            new.force[b, :] = old.force[a, :]
+            new.arm[b, :] = old.arm[a, :]
+            new.e_slip[b] = old.e_slip[a]
+            new.e_dash[b] = old.e_dash[a]
+            if bonds_old and bonds_new:
+                new.bstate[b] = old.bstate[a]
+                new.fbn[b] = old.fbn[a]
+                new.fbs[b, :] = old.fbs[a, :]
+                new.mbt[b] = old.mbt[a]
+                new.mbb[b, :] = old.mbb[a, :]
+                new.e_bond_break[b] = old.e_bond_break[a]
+        else:
+            es += old.e_slip[a]
+            ed += old.e_dash[a]
+            if bonds_old:
+                eb += old.e_bond_break[a]
+        a += 1
+    dropped[i, 0] += es
+    dropped[i, 1] += ed
+    dropped[i, 2] += eb
+
+
+@njit(cache=True)
+def _reverse_index(pj, n):
+    m = pj.shape[0]
+    col_ptr = np.zeros(n + 1, np.int64)
+    for k in range(m):
+        col_ptr[pj[k] + 1] += 1
+    for i in range(n):
+        col_ptr[i + 1] += col_ptr[i]
+    fill = col_ptr[:-1].copy()
+    col_idx = np.empty(m, np.int64)
+    for k in range(m):
+        j = pj[k]
+        col_idx[fill[j]] = k
+        fill[j] += 1
+    return col_ptr, col_idx
+
+
+def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs, np.ndarray]:
+    """New candidate pair table with history merged from ``old``.
+
+    Returns the table and the per-ball energies of dropped contacts.
+    """
+    from agridem.engine.arrays import empty_pairs
+
+    n = B.pos.shape[0]
+    dropped = np.zeros((max(n, 1), 4))
+    if n == 0:
+        return empty_pairs(0, 0, bonds), dropped
+    cs = 2.0 * float(B.radius.max()) + margin
+    lo, dims = _grid(B.pos, cs)
+    while dims[0] * dims[1] * dims[2] > 8 * n + 64:
+        # Sparse systems (a few balls in a big box) get coarser cells, not huge grids.
+        cs *= 2.0
+        lo, dims = _grid(B.pos, cs)
+    cell_start, order = bin_balls(B.pos, lo, cs, dims)
+    row_ptr = np.zeros(n + 1, np.int64)
+    counts = _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin, old, row_ptr,
+                        np.zeros(0, np.int32))
+    row_ptr[1:] = np.cumsum(counts)
+    m = int(row_ptr[-1])
+    new = empty_pairs(n, m, bonds)
+    new.row_ptr[:] = row_ptr
+    _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, new.pj)
+    _merge_pairs(old, new, dropped)
+    col_ptr, col_idx = _reverse_index(new.pj, n)
+    new = new._replace(col_ptr=col_ptr, col_idx=col_idx)
+    return new, dropped
+
+
+# ---------------------------------------------------------------- ball-wall candidates
+
+
+@njit(cache=True)
+def _facet_grid(Wl, reach, cs):
+    """Bin triangle pieces (AABB grown by ``reach``) into a uniform grid."""
+    npieces = Wl.ptype.shape[0]
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    ntri = 0
+    for p in range(npieces):
+        if Wl.ptype[p] != TRIANGLE:
+            continue
+        ntri += 1
+        for a in range(3):
+            for d in range(3):
+                v = Wl.geom[p, 3 * a + d]
+                lo[d] = min(lo[d], v - reach)
+                hi[d] = max(hi[d], v + reach)
+    dims = np.ones(3, np.int64)
+    if ntri == 0:
+        return lo, dims, np.zeros(2, np.int64), np.zeros(0, np.int64)
+    for d in range(3):
+        dims[d] = max(1, int((hi[d] - lo[d]) / cs) + 1)
+    ncell = dims[0] * dims[1] * dims[2]
+    start = np.zeros(ncell + 1, np.int64)
+    for sweep in range(2):
+        if sweep == 1:
+            for c in range(ncell):
+                start[c + 1] += start[c]
+            items = np.empty(start[ncell], np.int64)
+            fill = start[:-1].copy()
+        for p in range(npieces):
+            if Wl.ptype[p] != TRIANGLE:
+                continue
+            c0 = np.empty(3, np.int64)
+            c1 = np.empty(3, np.int64)
+            for d in range(3):
+                a = min(Wl.geom[p, d], Wl.geom[p, 3 + d], Wl.geom[p, 6 + d]) - reach
+                b = max(Wl.geom[p, d], Wl.geom[p, 3 + d], Wl.geom[p, 6 + d]) + reach
+                c0[d] = min(max(int((a - lo[d]) / cs), 0), dims[d] - 1)
+                c1[d] = min(max(int((b - lo[d]) / cs), 0), dims[d] - 1)
+            for zz in range(c0[2], c1[2] + 1):
+                for yy in range(c0[1], c1[1] + 1):
+                    for xx in range(c0[0], c1[0] + 1):
+                        c = (zz * dims[1] + yy) * dims[0] + xx
+                        if sweep == 0:
+                            start[c + 1] += 1
+                        else:
+                            items[fill[c]] = p
+                            fill[c] += 1
+    return lo, dims, start, items
+
+
+@njit(cache=True, parallel=True)
+def _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece):
+    n = B.pos.shape[0]
+    counts = np.zeros(n, np.int64)
+    for i in prange(n):
+        counts[i] = _wall_row(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, i)
+    return counts
+
+
+@njit(cache=True)
+def _wall_row(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, i):
+    fill = piece.shape[0] > 0
+    npieces = Wl.ptype.shape[0]
+    has_tri = items.shape[0] > 0
+    x = B.pos[i, 0]
+    y = B.pos[i, 1]
+    z = B.pos[i, 2]
+    r = B.radius[i]
+    cnt = 0
+    base = row_ptr[i] if fill else 0
+    for p in range(npieces):
+        if Wl.ptype[p] == TRIANGLE:
+            continue
+        _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], Wl.geom[p], Wl.pflags[p],
+                                                     x, y, z, r)
+        if ok and gap < margin:
+            if fill:
+                piece[base + cnt] = p
+            cnt += 1
+    if has_tri:
+        inside = True
+        cidx = np.empty(3, np.int64)
+        for d in range(3):
+            v = B.pos[i, d]
+            cd = int(math.floor((v - lo[d]) / cs))
+            if cd < 0 or cd >= dims[d]:
+                inside = False
+            cidx[d] = cd
+        if inside:
+            c = (cidx[2] * dims[1] + cidx[1]) * dims[0] + cidx[0]
+            for q in range(start[c], start[c + 1]):
+                p = items[q]
+                _, _, _, _, _, _, gap, _, ok = piece_contact(TRIANGLE, Wl.geom[p],
+                                                             Wl.pflags[p], x, y, z, r)
+                if ok and gap < margin:
+                    if fill:
+                        piece[base + cnt] = p
+                    cnt += 1
+    if fill:
+        for a in range(base + 1, base + cnt):
+            v = piece[a]
+            b = a - 1
+            while b >= base and piece[b] > v:
+                piece[b + 1] = piece[b]
+                b -= 1
+            piece[b + 1] = v
+    return cnt
+
+
+@njit(cache=True, parallel=True)
+def _merge_wall_contacts(old, new, dropped):
+    n = new.row_ptr.shape[0] - 1
+    for i in prange(n):
+        _merge_wall_row(old, new, dropped, i)
+
+
+@njit(cache=True)
+def _merge_wall_row(old, new, dropped, i):
+    nold_rows = old.row_ptr.shape[0] - 1
+    b = new.row_ptr[i]
+    b1 = new.row_ptr[i + 1]
+    for k in range(b, b1):
+        new.ball[k] = i
+        new.keep[k] = 0
+    if i >= nold_rows:
+        return
+    a = old.row_ptr[i]
+    a1 = old.row_ptr[i + 1]
+    es = 0.0
+    ed = 0.0
+    ew = 0.0
+    while a < a1:
+        pa = old.piece[a]
+        while b < b1 and new.piece[b] < pa:
+            b += 1
+        if b < b1 and new.piece[b] == pa:
+            new.fs[b, :] = old.fs[a, :]
+            new.fn[b] = old.fn[a]
+            new.nold[b, :] = old.nold[a, :]
+            new.cflag[b] = old.cflag[a]
+            new.force[b, :] = old.force[a, :]
+            new.arm[b] = old.arm[a]
+            new.point[b, :] = old.point[a, :]
+            new.e_slip[b] = old.e_slip[a]
+            new.e_dash[b] = old.e_dash[a]
+            new.e_work[b] = old.e_work[a]
+            new.keep[b] = old.keep[a]
+        else:
+            es += old.e_slip[a]
+            ed += old.e_dash[a]
+            ew += old.e_work[a]
+        a += 1
+    dropped[i, 0] += es
+    dropped[i, 1] += ed
+    dropped[i, 3] += ew
+
+
+def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,
+                        dropped: np.ndarray) -> WallContacts:
+    """New ball-wall candidate table with history merged from ``old``."""
+    from agridem.engine.arrays import empty_wall_contacts
+
+    n = B.pos.shape[0]
+    if n == 0 or Wl.ptype.shape[0] == 0:
+        return empty_wall_contacts(n, 0)
+    rmax = float(B.radius.max())
+    reach = rmax + margin
+    cs = 2.0 * rmax + margin
+    lo, dims, start, items = _facet_grid(Wl, reach, cs)
+    while items.shape[0] > 0 and dims[0] * dims[1] * dims[2] > 8 * n + 4096:
+        cs *= 2.0
+        lo, dims, start, items = _facet_grid(Wl, reach, cs)
+    row_ptr = np.zeros(n + 1, np.int64)
+    counts = _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr,
+                        np.zeros(0, np.int32))
+    row_ptr[1:] = np.cumsum(counts)
+    new = empty_wall_contacts(n, int(row_ptr[-1]))
+    new.row_ptr[:] = row_ptr
+    _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr, new.piece)
+    _merge_wall_contacts(old, new, dropped)
+    return new

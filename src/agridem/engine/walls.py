@@ -1,0 +1,203 @@
+"""Rigid walls: analytic planes, disks and cylinders, and triangle meshes.
+
+A wall is a set of pieces moved as one rigid body: a prescribed translational
+velocity and a spin about its reference point (``center``). The engine reports
+per wall, every step, the force the balls exert on it, its torque about the
+reference point, the number of active contacts and the sum of their normal
+stiffnesses (what a servo needs). :class:`Wall` is the user's handle; the data
+live in the simulation's :class:`~agridem.engine.arrays.Walls` arrays.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from agridem.errors import ConfigError
+
+if TYPE_CHECKING:
+    from agridem.engine.simulation import Simulation
+
+
+def unit(v, name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(3)
+    n = float(np.linalg.norm(a))
+    if not np.isfinite(n) or n == 0.0:
+        raise ConfigError(f"{name} = {list(a)} must be a non-zero, finite 3-vector")
+    return a / n
+
+
+@dataclass
+class WallSpec:
+    """What a wall is made of before it joins a simulation."""
+
+    name: str
+    piece_types: np.ndarray
+    geometry: np.ndarray  # (p, 12)
+    vertex_ids: np.ndarray  # (p, 3), local vertex ids for meshes, -1 otherwise
+    key_points: np.ndarray  # (k, 3)
+    center: np.ndarray
+    two_sided: bool
+    mesh_vertices: np.ndarray | None = None  # for output
+    mesh_triangles: np.ndarray | None = None
+
+
+class Wall:
+    """Handle to one wall of a :class:`~agridem.engine.simulation.Simulation`."""
+
+    def __init__(self, sim: "Simulation", index: int, name: str):
+        self._sim = sim
+        self.index = index
+        self.name = name
+
+    def __repr__(self) -> str:
+        return f"Wall({self.name!r}, index={self.index})"
+
+    # --- kinematics -------------------------------------------------------------
+    @property
+    def velocity(self) -> np.ndarray:
+        return self._sim.walls.velocity[self.index].copy()
+
+    @velocity.setter
+    def velocity(self, v) -> None:
+        self._sim.walls.velocity[self.index] = np.asarray(v, float).reshape(3)
+
+    @property
+    def spin(self) -> np.ndarray:
+        """Angular velocity (rad/s) about :attr:`center`."""
+        return self._sim.walls.spin[self.index].copy()
+
+    @spin.setter
+    def spin(self, w) -> None:
+        self._sim.walls.spin[self.index] = np.asarray(w, float).reshape(3)
+
+    @property
+    def center(self) -> np.ndarray:
+        return self._sim.walls.center[self.index].copy()
+
+    def set_motion(self, velocity=(0.0, 0.0, 0.0), spin=(0.0, 0.0, 0.0)) -> None:
+        self.velocity = velocity
+        self.spin = spin
+
+    def stop(self) -> None:
+        self.set_motion()
+
+    def translate(self, displacement) -> None:
+        """Move the wall instantly (set-up only; contacts see a jump)."""
+        self._sim.walls.center[self.index] += np.asarray(displacement, float).reshape(3)
+        self._sim._walls_moved()
+
+    @property
+    def material(self) -> str:
+        return self._sim.material_names[int(self._sim.walls.material[self.index])]
+
+    @material.setter
+    def material(self, name: str) -> None:
+        self._sim.walls.material[self.index] = self._sim.material_index(name)
+
+    # --- measured loads -----------------------------------------------------------
+    @property
+    def force(self) -> np.ndarray:
+        """Force exerted by the balls on the wall at the last step (N)."""
+        return self._sim.walls.force[self.index].copy()
+
+    def torque(self, axis=None, about=None) -> np.ndarray | float:
+        """Torque (N m) of the ball forces on the wall.
+
+        About the wall centre by default, or about the point ``about``; with
+        ``axis`` the component along that unit axis.
+        """
+        t = self._sim.walls.torque[self.index].copy()
+        if about is not None:
+            r = self._sim.walls.center[self.index] - np.asarray(about, float)
+            t = t + np.cross(r, self.force)
+        if axis is not None:
+            return float(np.dot(t, unit(axis, "axis")))
+        return t
+
+    @property
+    def n_contacts(self) -> int:
+        return int(self._sim.walls.n_contacts[self.index])
+
+    @property
+    def contact_stiffness(self) -> float:
+        """Sum of the normal stiffnesses of the wall's active contacts (N/m)."""
+        return float(self._sim.walls.sum_kn[self.index])
+
+    def normal_stress(self, area: float, normal) -> float:
+        """Compressive stress on ``area`` from the force along the inward ``normal``."""
+        return float(-np.dot(self.force, unit(normal, "normal")) / area)
+
+    # --- geometry for output ----------------------------------------------------------
+    def surface_mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current triangulated surface (vertices, triangles) for visualisation."""
+        return self._sim._wall_surface(self.index)
+
+
+def plane_spec(name: str, point, normal, extent: float, two_sided: bool) -> WallSpec:
+    p = np.asarray(point, float).reshape(3)
+    n = unit(normal, f"wall '{name}': normal")
+    g = np.zeros((1, 12))
+    g[0, 0:3] = p
+    g[0, 3:6] = n
+    return WallSpec(name, np.array([0], np.int8), g, -np.ones((1, 3), np.int64),
+                    np.array([p, p + extent * n]), p.copy(), two_sided)
+
+
+def disk_spec(name: str, center, normal, r_outer: float, r_inner: float, two_sided: bool) -> WallSpec:
+    c = np.asarray(center, float).reshape(3)
+    n = unit(normal, f"wall '{name}': normal")
+    if not (r_outer > 0 and 0 <= r_inner < r_outer):
+        raise ConfigError(f"wall '{name}': radii r_inner = {r_inner}, r_outer = {r_outer} "
+                          "must satisfy 0 <= r_inner < r_outer")
+    g = np.zeros((1, 12))
+    g[0, 0:3] = c
+    g[0, 3:6] = n
+    g[0, 6] = r_inner
+    g[0, 7] = r_outer
+    return WallSpec(name, np.array([1], np.int8), g, -np.ones((1, 3), np.int64),
+                    np.array([c, c + r_outer * n]), c.copy(), two_sided)
+
+
+def cylinder_spec(name: str, axis_point, axis, radius: float, z0: float, z1: float,
+                  inner: bool, two_sided: bool) -> WallSpec:
+    a = np.asarray(axis_point, float).reshape(3)
+    e = unit(axis, f"wall '{name}': axis")
+    if not radius > 0:
+        raise ConfigError(f"wall '{name}': radius = {radius} must be > 0 m")
+    if not z1 > z0:
+        raise ConfigError(f"wall '{name}': height limits z0 = {z0}, z1 = {z1} need z1 > z0")
+    g = np.zeros((1, 12))
+    g[0, 0:3] = a
+    g[0, 3:6] = e
+    g[0, 6] = radius
+    g[0, 7] = z0
+    g[0, 8] = z1
+    g[0, 9] = 1.0 if inner else -1.0
+    # The surface is symmetric about its axis: only the axis' motion moves it.
+    return WallSpec(name, np.array([2], np.int8), g, -np.ones((1, 3), np.int64),
+                    np.array([a + z0 * e, a + z1 * e]), a.copy(), two_sided)
+
+
+def mesh_spec(name: str, vertices, triangles, center, two_sided: bool) -> WallSpec:
+    v = np.asarray(vertices, float)
+    t = np.asarray(triangles, np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or t.ndim != 2 or t.shape[1] != 3 or len(t) == 0:
+        raise ConfigError(f"wall '{name}': mesh needs vertices (n, 3) and triangles (m, 3)")
+    if t.min() < 0 or t.max() >= len(v):
+        raise ConfigError(f"wall '{name}': triangle vertex index out of range 0..{len(v) - 1}")
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    nrm = np.cross(b - a, c - b)
+    area2 = np.linalg.norm(nrm, axis=1)
+    bad = np.nonzero(area2 <= 1e-14 * max(1.0, float(np.abs(v).max()) ** 2))[0]
+    if len(bad):
+        raise ConfigError(f"wall '{name}': facet {int(bad[0])} has zero area")
+    g = np.zeros((len(t), 12))
+    g[:, 0:3] = a
+    g[:, 3:6] = b
+    g[:, 6:9] = c
+    g[:, 9:12] = nrm / area2[:, None]
+    ctr = v.mean(axis=0) if center is None else np.asarray(center, float).reshape(3)
+    return WallSpec(name, np.full(len(t), 3, np.int8), g, t.copy(), v.copy(), ctr, two_sided,
+                    v.copy(), t.copy())
