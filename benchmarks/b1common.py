@@ -104,23 +104,44 @@ def run_measured(cmd, cwd, log_path, env=None, timeout=None):
                     "timed_out": False, "load_before": load_before, "load_after": loadavg()}
         timed_out = False
         status = ru = None
-        while True:
-            pid, status, ru = os.wait4(p.pid, os.WNOHANG)
-            if pid == p.pid:
-                break
-            if timeout is not None and time.perf_counter() - t0 > timeout:
-                timed_out = True
-                try:
-                    os.killpg(p.pid, signal.SIGKILL)
-                except OSError:
-                    pass
-                pid, status, ru = os.wait4(p.pid, 0)
-                break
-            time.sleep(0.05)
+        try:
+            while True:
+                pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+                if pid == p.pid:
+                    break
+                if timeout is not None and time.perf_counter() - t0 > timeout:
+                    timed_out = True
+                    _kill_group(p.pid)
+                    pid, status, ru = os.wait4(p.pid, 0)
+                    break
+                time.sleep(0.05)
+        except BaseException:
+            # Ctrl-C / SIGTERM of this script: the child runs in its own session, so end it too
+            _kill_group(p.pid)
+            try:
+                os.wait4(p.pid, 0)
+            except OSError:
+                pass
+            p.returncode = -9
+            raise
         p.returncode = os.waitstatus_to_exitcode(status)  # keep Popen from waiting again
     dt = time.perf_counter() - t0
     return {"rc": p.returncode, "process_s": round(dt, 3), "maxrss_kb": ru.ru_maxrss if ru else None,
             "timed_out": timed_out, "load_before": load_before, "load_after": loadavg()}
+
+
+def _kill_group(pid):
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except OSError:
+        pass
+
+
+def terminate_on_sigterm():
+    """Turn SIGTERM into SystemExit so that run_measured ends its child before exiting."""
+    def _h(signum, frame):
+        raise SystemExit(128 + signum)
+    signal.signal(signal.SIGTERM, _h)
 
 
 def agridem_cmd(user_cmd=None):

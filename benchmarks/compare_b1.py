@@ -30,7 +30,8 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from b1common import B1DIR, HERE, RAW_DIR, agridem_cmd, machine_info, run_measured, tail  # noqa: E402
+from b1common import (B1DIR, HERE, RAW_DIR, agridem_cmd, loadavg, machine_info, run_measured,  # noqa: E402
+                      tail, terminate_on_sigterm)
 
 ENGINES = ("agridem", "liggghts", "yade")
 VARIANTS = ("b1", "b1l")
@@ -364,6 +365,8 @@ def parse_args(argv):
     ap.add_argument("--raw-dir", default=RAW_DIR, help="where logs are copied (default benchmarks/results/raw)")
     ap.add_argument("--tag", default="", help="prefix for the raw log names")
     ap.add_argument("--note", default=None, help="free text stored in the JSON (e.g. 'machine shared')")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run each engine/variant/T this many times and keep the fastest (noisy machine)")
     ap.add_argument("--keep-workdir", action="store_true")
     ap.add_argument("--strict", action="store_true", help="exit 1 when an agreement check FAILs")
     a = ap.parse_args(argv)
@@ -399,10 +402,75 @@ def ensure_engines(args):
     return unavailable
 
 
+def run_one(workroot, inp, args, eng, var, t, name):
+    """One engine run; returns its record (raw log copied to --raw-dir)."""
+    n, s = args.particles, args.steps
+    rec = base_record(eng, var, t, n, s)
+    rd = new_rundir(workroot, inp, name)
+    log = os.path.join(rd, "stdout.log")
+    print("compare_b1: %-8s %-3s T=%d N=%d steps=%d ..." % (eng, var.upper(), t, n, s), end="", flush=True)
+    RUNNERS[eng](rd, rec, args, log)
+    finish(rec)
+    raw = os.path.join(args.raw_dir, name + ".log")
+    shutil.copy(log, raw)
+    rec["raw_log"] = os.path.relpath(raw, HERE)
+    if eng == "agridem" and os.path.exists(os.path.join(rd, "agridem_b1.json")):
+        shutil.copy(os.path.join(rd, "agridem_b1.json"), os.path.join(args.raw_dir, name + ".json"))
+    rec["warnings"] = warnings_in(open(log, errors="replace").read())
+    if rec["status"] == "ok":
+        print(" %.2f s loop%s (%.1f s process), pp=%s, load %s -> %s" % (
+            rec["loop_s"], " (extrapolated from %d steps)" % rec["steps_run"] if rec["extrapolated"] else "",
+            rec["process_s"], rec.get("pp_contacts"), rec.get("load_before"), rec.get("load_after")), flush=True)
+    else:
+        print(" %s: %s\n%s" % (rec["status"], rec.get("reason"), tail(log, 8)), flush=True)
+    return rec
+
+
+def best_of(recs):
+    """Of repeated runs keep the fastest successful one, with all loop times attached."""
+    ok = [r for r in recs if r["status"] == "ok"]
+    if not ok:
+        return recs[-1]
+    best = dict(min(ok, key=lambda r: r["loop_s"]))
+    if len(recs) > 1:
+        best["repeats"] = len(recs)
+        best["loop_s_all"] = [r.get("loop_s") for r in recs]
+        best["pp_contacts_all"] = [r.get("pp_contacts") for r in recs]
+        best["load_all"] = [[r.get("load_before"), r.get("load_after")] for r in recs]
+    return best
+
+
+def write_doc(path, meta, note, runs, tol):
+    ratios, checks = analyse(runs, tol)
+    doc = {"case": "B1 settle", "machine": meta, "note": note,
+           "notes": [WALL_NOTE, KE_NOTE, BED_NOTE,
+                     "wall s (loop_s) = timed loop only; process_s = whole process incl. start-up; "
+                     "maxrss_kb = peak RSS of the largest process of that run"],
+           "runs": runs, "ratios": ratios, "checks": checks}
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(doc, f, indent=1)
+    os.replace(tmp, path)
+    return ratios, checks
+
+
 def main(argv=None):
     args = parse_args(argv)
+    terminate_on_sigterm()
     os.makedirs(args.raw_dir, exist_ok=True)
     meta = machine_info()
+    note = args.note or ("timings from one machine, engines run one after another; "
+                         "load averages before/after each run are in each record")
+    old_runs = []
+    if args.json and args.append and os.path.exists(args.json):
+        with open(args.json) as f:
+            old = json.load(f)
+        old_runs = old.get("runs", [])
+        meta = old.get("machine", meta)
+        meta.setdefault("later_invocations", []).append(
+            {"date": machine_info()["date"], "loadavg_at_start": loadavg()})
+        if args.note is None and old.get("note"):
+            note = old["note"]
     unavailable = ensure_engines(args)
     for e, why in unavailable.items():
         print("compare_b1: skipping %s: %s" % (e, why), flush=True)
@@ -411,64 +479,36 @@ def main(argv=None):
     inp = prepare_inputs(workroot, args.particles)
     runs = []
     n, s = args.particles, args.steps
-    for var in args.variant_list:
-        for t in args.thread_list:
-            for eng in args.engine_list:
-                if var not in SUPPORTS[eng]:
-                    continue
-                rec = base_record(eng, var, t, n, s)
-                if eng in unavailable:
-                    rec.update(status="skipped", reason=unavailable[eng])
-                    runs.append(rec)
-                    continue
-                name = "%sN%d_S%d_%s_%s_t%d" % (args.tag + "_" if args.tag else "", n, s, eng, var, t)
-                rd = new_rundir(workroot, inp, name)
-                log = os.path.join(rd, "stdout.log")
-                print("compare_b1: %-8s %-3s T=%d N=%d steps=%d ..." % (eng, var.upper(), t, n, s),
-                      end="", flush=True)
-                RUNNERS[eng](rd, rec, args, log)
-                finish(rec)
-                raw = os.path.join(args.raw_dir, name + ".log")
-                shutil.copy(log, raw)
-                rec["raw_log"] = os.path.relpath(raw, HERE)
-                if eng == "agridem" and os.path.exists(os.path.join(rd, "agridem_b1.json")):
-                    shutil.copy(os.path.join(rd, "agridem_b1.json"), os.path.join(args.raw_dir, name + ".json"))
-                text = open(log, errors="replace").read()
-                rec["warnings"] = warnings_in(text)
-                if rec["status"] == "ok":
-                    print(" %.2f s loop (%.1f s process), pp=%s" % (rec["loop_s"], rec["process_s"],
-                                                                    rec.get("pp_contacts")), flush=True)
-                else:
-                    print(" %s: %s\n%s" % (rec["status"], rec.get("reason"), tail(log, 8)), flush=True)
-                runs.append(rec)
+    try:
+        for var in args.variant_list:
+            for t in args.thread_list:
+                for eng in args.engine_list:
+                    if var not in SUPPORTS[eng]:
+                        continue
+                    if eng in unavailable:
+                        rec = base_record(eng, var, t, n, s)
+                        rec.update(status="skipped", reason=unavailable[eng])
+                        runs.append(rec)
+                        continue
+                    name = "%sN%d_S%d_%s_%s_t%d" % (args.tag + "_" if args.tag else "", n, s, eng, var, t)
+                    recs = [run_one(workroot, inp, args, eng, var, t,
+                                    name + ("_r%d" % k if args.repeat > 1 else ""))
+                            for k in range(args.repeat)]
+                    runs.append(best_of(recs))
+                    if args.json:   # after every run, so an interrupted session keeps what it measured
+                        write_doc(args.json, meta, note, old_runs + runs, args.tolerance)
+    finally:
+        if args.keep_workdir:
+            print("compare_b1: work dir kept at %s" % workroot)
+        else:
+            shutil.rmtree(workroot, ignore_errors=True)
 
-    if args.json and args.append and os.path.exists(args.json):
-        with open(args.json) as f:
-            old = json.load(f)
-        runs = old.get("runs", []) + runs
-        meta = old.get("machine", meta)
-        meta.setdefault("later_invocations", []).append(machine_info()["date"])
-    ratios, checks = analyse(runs, args.tolerance)
-    print_report([r for r in runs if r["particles"] == n and r["steps"] == s] if not args.append else runs,
-                 ratios, checks, args.tolerance)
+    allruns = old_runs + runs
+    ratios, checks = analyse(allruns, args.tolerance)
+    print_report(allruns if args.append else runs, ratios, checks, args.tolerance)
     if args.json:
-        doc = {"case": "B1 settle", "machine": meta,
-               "note": args.note or ("timings from one machine, engines run one after another; "
-                                     "load averages before/after each run are in each record"),
-               "notes": [WALL_NOTE, KE_NOTE, BED_NOTE],
-               "runs": runs, "ratios": ratios, "checks": checks}
-        if args.append and os.path.exists(args.json):
-            with open(args.json) as f:
-                old = json.load(f)
-            if old.get("note") and args.note is None:
-                doc["note"] = old["note"]
-        with open(args.json, "w") as f:
-            json.dump(doc, f, indent=1, sort_keys=False)
+        write_doc(args.json, meta, note, allruns, args.tolerance)
         print("compare_b1: wrote %s" % args.json)
-    if args.keep_workdir:
-        print("compare_b1: work dir kept at %s" % workroot)
-    else:
-        shutil.rmtree(workroot, ignore_errors=True)
     if args.strict and any(c["result"] == "FAIL" for c in checks):
         return 1
     return 0

@@ -53,19 +53,42 @@ def rotate_into_plane(vx, vy, vz, nox, noy, noz, nx, ny, nz, twist):
     Minimal rotation taking ``n_old`` to ``n``, then a rotation about ``n`` by the
     mean spin (``twist`` = 0.5 (w1 + w2) . n dt), then removal of any residual
     normal part (physics.md 1.5; the classic PFC/Cundall form, as in YADE).
+
+    Both rotations are exactly length-preserving (A-7): the first-order forms
+    ``v + (n_old x n) x v`` and ``v + twist n x v`` lengthen a vector by a factor
+    ``1 + angle^2 / 2`` every step, which accumulates on long-lived contacts (a
+    bond turned through 90 degrees in 2000 steps grew by 6e-4). The tilt is
+    Rodrigues' formula written without trigonometry (``a = n_old x n`` has length
+    sin(angle), ``c = n_old . n`` is cos(angle)); the twist is the Cayley rotation,
+    angle ``2 atan(twist / 2)`` = ``twist`` to third order.
     """
-    cx = noy * nz - noz * ny
-    cy = noz * nx - nox * nz
-    cz = nox * ny - noy * nx
-    rx = vx - (vy * cz - vz * cy)
-    ry = vy - (vz * cx - vx * cz)
-    rz = vz - (vx * cy - vy * cx)
-    tx = twist * nx
-    ty = twist * ny
-    tz = twist * nz
-    sx = rx - (ry * tz - rz * ty)
-    sy = ry - (rz * tx - rx * tz)
-    sz = rz - (rx * ty - ry * tx)
+    ax = noy * nz - noz * ny
+    ay = noz * nx - nox * nz
+    az = nox * ny - noy * nx
+    c = nox * nx + noy * ny + noz * nz
+    if c > -0.999999:
+        # v' = c v + a x v + (a . v) a / (1 + c)
+        f = (ax * vx + ay * vy + az * vz) / (1.0 + c)
+        rx = c * vx + (ay * vz - az * vy) + f * ax
+        ry = c * vy + (az * vx - ax * vz) + f * ay
+        rz = c * vz + (ax * vy - ay * vx) + f * az
+    else:
+        # A normal reversed within one step has no defined minimal rotation.
+        rx = vx
+        ry = vy
+        rz = vz
+    # Cayley rotation about n: v' = v + 2/(1+h^2) (h n x v + h^2 n x (n x v)), h = twist/2.
+    h = 0.5 * twist
+    px = ny * rz - nz * ry
+    py = nz * rx - nx * rz
+    pz = nx * ry - ny * rx
+    qx = ny * pz - nz * py
+    qy = nz * px - nx * pz
+    qz = nx * py - ny * px
+    g = 2.0 / (1.0 + h * h)
+    sx = rx + g * (h * px + h * h * qx)
+    sy = ry + g * (h * py + h * h * qy)
+    sz = rz + g * (h * pz + h * h * qz)
     d = sx * nx + sy * ny + sz * nz
     return sx - d * nx, sy - d * ny, sz - d * nz
 
@@ -153,12 +176,14 @@ def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, 
     beta_s = p[P_BETA_S]
     if beta_n > 0.0 or beta_s > 0.0:
         mode = p[P_DP_MODE]
-        fdn = -2.0 * beta_n * math.sqrt(mass_c * kn) * ddn / dt
-        if (mode == 1.0 or mode == 3.0) and not bonded and fnew + fdn < 0.0:
-            fdn = -fnew
-        cs = 2.0 * beta_s * math.sqrt(mass_c * ks) / dt
-        if (mode == 2.0 or mode == 3.0) and slip:
-            cs = 0.0
+        fdn = 0.0
+        if beta_n > 0.0:
+            fdn = -2.0 * beta_n * math.sqrt(mass_c * kn) * ddn / dt
+            if (mode == 1.0 or mode == 3.0) and not bonded and fnew + fdn < 0.0:
+                fdn = -fnew
+        cs = 0.0
+        if beta_s > 0.0 and not ((mode == 2.0 or mode == 3.0) and slip):
+            cs = 2.0 * beta_s * math.sqrt(mass_c * ks) / dt
         fdx = -cs * dsx
         fdy = -cs * dsy
         fdz = -cs * dsz

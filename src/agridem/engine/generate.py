@@ -26,6 +26,9 @@ class Box:
     def volume(self) -> float:
         return float(np.prod(np.subtract(self.hi, self.lo)))
 
+    def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.lo, float) + margin, np.asarray(self.hi, float) - margin
+
     def sample(self, rng, n: int, margin: float) -> np.ndarray:
         lo = np.asarray(self.lo) + margin
         hi = np.asarray(self.hi) - margin
@@ -46,6 +49,11 @@ class Annulus:
 
     def volume(self) -> float:
         return math.pi * (self.r_outer ** 2 - self.r_inner ** 2) * (self.z1 - self.z0)
+
+    def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        ro = self.r_outer - margin
+        return (np.array([self.center[0] - ro, self.center[1] - ro, self.z0 + margin]),
+                np.array([self.center[0] + ro, self.center[1] + ro, self.z1 - margin]))
 
     def sample(self, rng, n: int, margin: float) -> np.ndarray:
         ri = self.r_inner + margin if self.r_inner > 0 else 0.0
@@ -125,20 +133,21 @@ def random_positions(rng, region, radius, count: int | None = None,
         if not 0 < packing_fraction < 0.38:
             raise ConfigError(f"packing_fraction = {packing_fraction} must be in (0, 0.38) for "
                               "random insertion; deposit under gravity for denser packings")
-        mean_v = 4 / 3 * math.pi * (rmin ** 3 + rmax ** 3) / 2
+        # E[r^3] of a uniform radius on [rmin, rmax].
+        mean_r3 = rmin ** 3 if rmax == rmin else (rmax ** 4 - rmin ** 4) / (4 * (rmax - rmin))
+        mean_v = 4 / 3 * math.pi * mean_r3
         count = int(round(packing_fraction * region.volume() / mean_v))
     if count < 0:
         raise ConfigError(f"count = {count} must be >= 0")
     fixed_pos = np.zeros((0, 3)) if existing_pos is None else np.asarray(existing_pos, float)
     fixed_rad = np.zeros(0) if existing_radius is None else np.asarray(existing_radius, float)
-    allpos = np.vstack([fixed_pos, region.sample(rng, 1, rmax)])
     cell = 2.0 * max(rmax, float(fixed_rad.max()) if len(fixed_rad) else rmax)
-    lo = allpos.min(axis=0) - cell
-    hi = np.maximum(allpos.max(axis=0), lo + 1e-12)
-    # Region bounds come from a generous sample.
-    span = region.sample(rng, 2048, rmax)
-    lo = np.minimum(lo, span.min(axis=0) - cell)
-    hi = np.maximum(hi, span.max(axis=0) + cell)
+    lo, hi = region.bounds()
+    if len(fixed_pos):
+        lo = np.minimum(lo, fixed_pos.min(axis=0))
+        hi = np.maximum(hi, fixed_pos.max(axis=0))
+    lo = lo - cell
+    hi = hi + cell
     dims = np.maximum(1, ((hi - lo) / cell).astype(np.int64) + 1)
     while np.prod(dims) > 50_000_000:
         cell *= 2
@@ -173,9 +182,7 @@ def lattice_positions(region, radius: float, spacing: float | None = None) -> np
     a = 2.0 * radius if spacing is None else float(spacing)
     if not a >= 2 * radius:
         raise ConfigError(f"spacing = {spacing} must be >= 2 x radius = {2 * radius} m")
-    sample = region.sample(np.random.default_rng(0), 4096, radius)
-    lo = sample.min(axis=0)
-    hi = sample.max(axis=0)
+    lo, hi = region.bounds(radius)
     axes = [np.arange(lo[d], hi[d] + 1e-12, a) for d in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     return grid[_inside(region, grid, radius)]

@@ -32,6 +32,10 @@ from agridem.engine.contact import (
 from agridem.engine.geometry import CYLINDER, DISK, PLANE, TRIANGLE, piece_contact
 from agridem.engine.pbond import BONDED, bond_law
 
+# Contraction to FMA and reciprocal arithmetic only: no "nnan"/"ninf", so the
+# non-finite checks stay, and every pair and ball runs the same code whatever
+# the thread count, so results stay bitwise reproducible.
+FAST = {"contract", "arcp"}
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 
 
@@ -50,7 +54,7 @@ def pair_forces(B, C, props, dt):
         _pair_chunk(B, C, props, dt, c * PAIR_CHUNK, min(m, (c + 1) * PAIR_CHUNK))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _pair_chunk(B, C, props, dt, k0, k1):
     m = C.pi.shape[0]
     has_bonds = C.bstate.shape[0] == m and m > 0
@@ -205,7 +209,7 @@ def advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max):
         _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
     n = B.pos.shape[0]
     has_moment = C.mbb.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0

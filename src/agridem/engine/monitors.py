@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit
 
 from agridem.engine.contact import F_ACTIVE, P_KN, P_KS
-from agridem.engine.pbond import BONDED, bond_energy
+from agridem.engine.pbond import BONDED, add_bond_stiffness, bond_energy
 
 
 @njit(cache=True)
@@ -122,7 +122,9 @@ def full_step_energies(B, gravity, dt):
 def timestep_estimate(B, C, WC, Wl, props):
     """Per-body, per-axis stiffness bound of physics.md 4.3 (without safety factor).
 
-    Returns ``inf`` when no ball has an active contact.
+    Linear parts of active contacts plus intact parallel bonds (translational,
+    bending and twisting terms). Returns ``inf`` when no ball has an active
+    contact or bond.
     """
     n = B.pos.shape[0]
     kt = np.zeros((n, 3))
@@ -153,6 +155,8 @@ def timestep_estimate(B, C, WC, Wl, props):
             nd2 = WC.nold[k, d] ** 2
             kt[i, d] += kn * nd2 + ks * (1.0 - nd2)
             kr[i, d] += ks * WC.arm[k] ** 2 * (1.0 - nd2)
+    # Intact bonds act in parallel with the linear part (also while it is inactive).
+    add_bond_stiffness(B, C, props, kt, kr)
     best = np.inf
     for i in range(n):
         m = 1.0 / B.inv_mass[i]

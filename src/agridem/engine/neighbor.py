@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from agridem.engine.arrays import Balls, Pairs, WallContacts, Walls
 from agridem.engine.geometry import TRIANGLE, piece_contact
-from agridem.engine.pbond import BONDED
+from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION
 
 MAX_CELLS_PER_BALL = 8
 
@@ -136,7 +136,9 @@ def _merge_pairs(old, new, dropped):
     """Carry contact state from ``old`` to ``new`` rows with a two-pointer merge.
 
     ``dropped[i]`` receives the dissipated energies of row ``i``'s contacts that
-    leave the list (slip, dashpot, bond breakage), so the ledger keeps them.
+    leave the list (slip, dashpot, bond breakage), so the ledger keeps them, and
+    in columns 4 and 5 the number of broken-in-tension and broken-in-shear bonds
+    among them, so bond counts survive the pairs' departure.
     """
     n = new.row_ptr.shape[0] - 1
     for i in prange(n):
@@ -159,6 +161,8 @@ def _merge_pair_row(old, new, dropped, i):
     es = 0.0
     ed = 0.0
     eb = 0.0
+    nbt = 0.0
+    nbs = 0.0
     while a < a1:
         ja = old.pj[a]
         while b < b1 and new.pj[b] < ja:
@@ -184,10 +188,16 @@ def _merge_pair_row(old, new, dropped, i):
             ed += old.e_dash[a]
             if bonds_old:
                 eb += old.e_bond_break[a]
+                if old.bstate[a] == BROKEN_TENSION:
+                    nbt += 1.0
+                elif old.bstate[a] == BROKEN_SHEAR:
+                    nbs += 1.0
         a += 1
     dropped[i, 0] += es
     dropped[i, 1] += ed
     dropped[i, 2] += eb
+    dropped[i, 4] += nbt
+    dropped[i, 5] += nbs
 
 
 @njit(cache=True)
@@ -215,7 +225,9 @@ def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs
     from agridem.engine.arrays import empty_pairs
 
     n = B.pos.shape[0]
-    dropped = np.zeros((max(n, 1), 4))
+    # Columns: slip, dashpot, bond-break energy, wall work, dropped broken bonds
+    # (tension, shear).
+    dropped = np.zeros((max(n, 1), 6))
     if n == 0:
         return empty_pairs(0, 0, bonds), dropped
     cs = 2.0 * float(B.radius.max()) + margin

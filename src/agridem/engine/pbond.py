@@ -5,12 +5,21 @@ on the same contact; :func:`bond_law` is called by the pair loop right after
 the linear law whenever the contact carries an intact bond. Bond state lives in
 the ``Pairs`` arrays ``bstate, fbn, fbs, mbt, mbb`` (allocated only when the
 simulation uses bonds).
+
+Also here: the bond columns of the material-pair property table
+(:func:`pair_bond_properties`) and the bond stiffness terms of the critical
+timestep (:func:`add_bond_stiffness`). Installing bonds and reading their state
+is :mod:`agridem.engine.bonding`.
 """
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from numba import njit
+
+if TYPE_CHECKING:
+    from agridem.engine.materials import Material
 
 from agridem.engine.contact import (
     F_NORMAL,
@@ -120,3 +129,78 @@ def bond_law(k, C, p, r1, r2, nx, ny, nz, ddx, ddy, ddz, dthx, dthy, dthz, twist
     C.mbb[k, 1] = by
     C.mbb[k, 2] = bz
     return -fbn * nx + sx, -fbn * ny + sy, -fbn * nz + sz
+
+
+def pair_bond_properties(a: Material, b: Material) -> dict[int, float] | None:
+    """Bond columns of the property row of a contact between materials ``a`` and ``b``.
+
+    ``None`` unless both materials form bonds (``pb_rmul > 0``): only such pairs can be
+    bonded. Like materials take their own values. PFC assigns bond properties per contact
+    and never inherits them (physics.md 2.3), so a mixed pair (only bonded when asked for
+    with ``within_material=False``) needs a rule; agridem's: the stiffnesses combine like
+    two half-cements in series, ``2 k1 k2 / (k1 + k2)`` (the harmonic convention of the
+    linear part, equal to ``k`` for like materials), and strengths, friction angle and
+    radius multiplier take the weaker material's value, the moment-contribution factor
+    the larger one, so a mixed bond is never stronger than either pure bond.
+    """
+    if not (a.pb_rmul > 0.0 and b.pb_rmul > 0.0):
+        return None
+
+    def series(k1: float, k2: float) -> float:
+        return 2.0 * k1 * k2 / (k1 + k2) if k1 > 0.0 and k2 > 0.0 else 0.0
+
+    return {
+        P_PB_KN: series(a.pb_kn, b.pb_kn),
+        P_PB_KS: series(a.pb_ks, b.pb_ks),
+        P_PB_TEN: min(a.pb_ten, b.pb_ten),
+        P_PB_COH: min(a.pb_coh, b.pb_coh),
+        P_PB_TANFA: math.tan(math.radians(min(a.pb_fa_deg, b.pb_fa_deg))),
+        P_PB_RMUL: min(a.pb_rmul, b.pb_rmul),
+        P_PB_MCF: max(a.pb_mcf, b.pb_mcf),
+    }
+
+
+@njit(cache=True)
+def add_bond_stiffness(B, C, props, kt, kr):
+    """Add every intact bond's stiffness to the per-ball, per-axis sums ``kt``, ``kr``.
+
+    The timestep rule of physics.md 4.3 with the bond terms of 2.3: per axis ``j``
+    translational ``kbn Ab n_j^2 + kbs Ab (1 - n_j^2)``, rotational
+    ``kbs Ab l^2 (1 - n_j^2) + kbs Jb n_j^2 + kbn Ib (1 - n_j^2)`` with ``l`` the
+    centre-to-contact-point distance. The bending and twisting terms matter: for
+    the paper's soil on 1 mm balls the rotational bound is below the translational one.
+    """
+    if not (C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0):
+        return
+    for k in range(C.pi.shape[0]):
+        if C.bstate[k] != BONDED:
+            continue
+        i = C.pi[k]
+        j = C.pj[k]
+        p = props[B.material[i], B.material[j]]
+        ri = B.radius[i]
+        rj = B.radius[j]
+        _, area, inertia, polar = bond_section(p, ri, rj)
+        kn = p[P_PB_KN] * area
+        ks = p[P_PB_KS] * area
+        kbend = p[P_PB_KN] * inertia
+        ktwist = p[P_PB_KS] * polar
+        # Lever arms: midway between the surfaces, as in the pair kernel.
+        dx = B.pos[j, 0] - B.pos[i, 0]
+        dy = B.pos[j, 1] - B.pos[i, 1]
+        dz = B.pos[j, 2] - B.pos[i, 2]
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if dist == 0.0:
+            continue
+        gap = dist - ri - rj
+        li = ri + 0.5 * gap
+        lj = rj + 0.5 * gap
+        n = (dx / dist, dy / dist, dz / dist)
+        for d in range(3):
+            nd2 = n[d] * n[d]
+            t = kn * nd2 + ks * (1.0 - nd2)
+            kt[i, d] += t
+            kt[j, d] += t
+            rot = ktwist * nd2 + kbend * (1.0 - nd2)
+            kr[i, d] += ks * li * li * (1.0 - nd2) + rot
+            kr[j, d] += ks * lj * lj * (1.0 - nd2) + rot

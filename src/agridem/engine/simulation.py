@@ -34,19 +34,15 @@ from agridem.engine.contact import (
     P_LIN_MODE,
     P_MODEL,
     P_MU,
-    P_PB_COH,
     P_PB_KN,
-    P_PB_KS,
-    P_PB_MCF,
     P_PB_RMUL,
-    P_PB_TANFA,
-    P_PB_TEN,
     P_RGAP,
 )
 from agridem.engine.kernels import chunk_buffer, run_cycles, update_wall_geometry
 from agridem.engine.materials import CONVENTIONS, Material, inherit
 from agridem.engine import monitors as M
 from agridem.engine.neighbor import build_pairs, build_wall_contacts
+from agridem.engine.pbond import pair_bond_properties
 from agridem.engine.walls import (
     Wall,
     WallSpec,
@@ -160,6 +156,9 @@ class Ledger:
     bond_break: float = 0.0
     wall_work: float = 0.0
     reference: float | None = None
+    # Broken bonds whose pairs have left the candidate list (their state went with them).
+    broken_tension: int = 0
+    broken_shear: int = 0
 
 
 class Simulation:
@@ -296,13 +295,13 @@ class Simulation:
                 row[P_BETA_N], row[P_BETA_S] = cp.normal_damping_ratio, cp.shear_damping_ratio
                 row[P_DP_MODE] = cp.dashpot_mode
                 row[P_MODEL] = MODEL_LINEAR
-                if i == j and ma.pb_rmul > 0:
-                    # Bonds join like materials only (soil bonds soil, as in the paper).
+                bond = pair_bond_properties(ma, mb)
+                if bond is not None:
+                    # Bondable pair; which pairs get bonds is decided by Simulation.bond
+                    # (by default like materials only: soil bonds soil, as in the paper).
                     row[P_MODEL] = MODEL_PBOND
-                    row[P_PB_KN], row[P_PB_KS] = ma.pb_kn, ma.pb_ks
-                    row[P_PB_TEN], row[P_PB_COH] = ma.pb_ten, ma.pb_coh
-                    row[P_PB_TANFA] = math.tan(math.radians(ma.pb_fa_deg))
-                    row[P_PB_RMUL], row[P_PB_MCF] = ma.pb_rmul, ma.pb_mcf
+                    for col, value in bond.items():
+                        row[col] = value
                 over = self.pair_overrides.get((min(i, j), max(i, j)), {})
                 names = {"kn": P_KN, "ks": P_KS, "mu": P_MU, "normal_damping_ratio": P_BETA_N,
                          "shear_damping_ratio": P_BETA_S, "dashpot_mode": P_DP_MODE,
@@ -532,6 +531,9 @@ class Simulation:
         self.ledger.bond_break += float(dropped[:, 2].sum())
         if dropped.shape[1] > 3:
             self.ledger.wall_work += float(dropped[:, 3].sum())
+        if dropped.shape[1] > 5:
+            self.ledger.broken_tension += int(dropped[:, 4].sum())
+            self.ledger.broken_shear += int(dropped[:, 5].sum())
         self.balls.pos_build[:] = self.balls.pos
         update_wall_geometry(self.walls)
         from agridem.engine.kernels import wall_key_displacement  # noqa: F401
@@ -569,32 +571,11 @@ class Simulation:
         if self.fixed_dt is not None:
             self.dt = self.fixed_dt
             return
+        # The estimate includes intact bonds (monitors.timestep_estimate).
         self.dt = self.safety_factor * self.critical_timestep()
-        if self.uses_bonds:
-            self.dt = min(self.dt, self.safety_factor * self._bond_timestep())
         vmax = float(np.abs(self.balls.vel).max()) if self.n_balls else 0.0
         if vmax > 0:
             self.dt = min(self.dt, 0.25 * self.skin / vmax)
-
-    def _bond_timestep(self) -> float:
-        from agridem.engine.pbond import BONDED
-
-        b, c = self.balls, self.pairs
-        if not len(c.bstate):
-            return math.inf
-        sel = c.bstate == BONDED
-        if not sel.any():
-            return math.inf
-        p = self.props[b.material[c.pi[sel]], b.material[c.pj[sel]]]
-        rb = p[:, P_PB_RMUL] * np.minimum(b.radius[c.pi[sel]], b.radius[c.pj[sel]])
-        k = p[:, P_PB_KN] * math.pi * rb ** 2 + p[:, P_KN]
-        # Bounded by the per-ball sum of the bonded stiffnesses it carries.
-        ksum = np.zeros(self.n_balls)
-        np.add.at(ksum, c.pi[sel], k)
-        np.add.at(ksum, c.pj[sel], k)
-        m = 1.0 / b.inv_mass
-        ok = ksum > 0
-        return float(np.sqrt(m[ok] / ksum[ok]).min())
 
     def run(self, steps: int, progress: Callable[[int], None] | None = None) -> None:
         """Advance ``steps`` cycles.
@@ -703,13 +684,27 @@ class Simulation:
                     "gap, a wall is one-sided the wrong way, or balls were launched by large "
                     "overlaps at insertion")
         e = self.energy()
-        ke = e["kinetic"]
+        # Only free degrees of freedom can run away: a fixed ball moves as prescribed
+        # (e.g. a kinematically driven ball), and nothing accounts for that motion's energy.
+        ke = self._free_kinetic_energy()
         budget = abs(e["reference"]) + abs(e["wall_work"]) + abs(e["gravity"]) + e["strain"]
         if ke > 10.0 * budget + 1e-12 and ke > 0:
             raise SimulationError(
                 f"runaway kinetic energy at step {self.step}: {ke:.3g} J is more than ten times "
                 f"the energy put in ({budget:.3g} J). Likely causes: timestep dt = {self.dt:.3g} s "
                 "above the stable limit, too stiff contacts, or overlapping balls at insertion")
+
+    def _free_kinetic_energy(self) -> float:
+        """Kinetic energy (full-step velocities) of the degrees of freedom that are not fixed."""
+        b = self.balls
+        bits = np.arange(3)
+        free_t = ((b.fixed[:, None] >> bits) & 1) == 0
+        free_r = ((b.fixed[:, None] >> (bits + 3)) & 1) == 0
+        v = b.vel - 0.5 * self.dt * b.accel
+        w = b.spin - 0.5 * self.dt * b.ang_accel
+        ke_t = 0.5 * ((v * v * free_t).sum(axis=1) / b.inv_mass).sum()
+        ke_r = 0.5 * ((w * w * free_r).sum(axis=1) / b.inv_inertia).sum()
+        return float(ke_t + ke_r)
 
     # ------------------------------------------------------------------ monitors
     def _contact_force_mean(self) -> tuple[float, int, int]:
@@ -753,6 +748,32 @@ class Simulation:
         """(active ball-ball contacts, active ball-wall contacts)."""
         _, npp, npw = M.contact_force_stats(self.balls, self.pairs, self.wall_contacts)
         return int(npp), int(npw)
+
+    # ------------------------------------------------------------------ bonds
+    def bond(self, materials: list[str] | None = None, gap: float = 0.0,
+             within_material: bool = True) -> int:
+        """Install parallel bonds now (PFC ``contact method bond``, physics.md 2.4).
+
+        Every ball-ball contact of ``materials`` (default: every material that forms
+        bonds) whose surface gap is ``<= gap`` gets a stress-free bond; with
+        ``within_material`` only like materials are joined. Returns the number of new
+        bonds. See :func:`agridem.engine.bonding.install_bonds`.
+        """
+        from agridem.engine.bonding import install_bonds
+
+        return install_bonds(self, materials, gap, within_material)
+
+    def bond_counts(self) -> dict[str, int]:
+        """``{"intact", "broken_tension", "broken_shear"}`` bond counts."""
+        from agridem.engine.bonding import bond_counts
+
+        return bond_counts(self)
+
+    def bond_lines(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Intact bonds for output: (points, segments (m, 2), bond normal force (m,))."""
+        from agridem.engine.bonding import bond_lines
+
+        return bond_lines(self)
 
     def coordination_number(self, include_walls: bool = True) -> float:
         """Mean number of active contacts per ball."""

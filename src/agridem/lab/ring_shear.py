@@ -1,0 +1,556 @@
+"""Virtual ring shear test (RST) as in the reference paper (sections 3.1 and 4.1).
+
+One call runs the whole procedure for a list of normal stresses and returns the
+stress-displacement curves, the residual strengths and the Mohr-Coulomb envelope::
+
+    from agridem.lab.ring_shear import run_ring_shear
+    res = run_ring_shear(material="flax", out="rst_flax")
+    res.curves            # pandas DataFrame, one row per recorded displacement and pressure
+    res.envelope.phi_deg  # internal friction angle
+
+Procedure (each step documented where it is implemented):
+
+1. **Vessel** (paper 4.1.1, :func:`build_vessel`).  An annulus between an inner
+   and an outer cylinder (diameters 70 and 100 mm, analytic frictionless
+   cylinders) closed by two serrated triangle-mesh platens with friction 1.
+   Every wall's reference point (``center``) lies on the ring axis, so
+   ``spin`` turns the wall about the axis.
+2. **Specimen** (4.1.2, :func:`prepare_specimen`).  ``n_particles`` spheres are
+   generated at random (no overlaps) in a loose cloud above the bottom platen
+   and deposited under gravity with a low friction coefficient (the dense-packing
+   trick of the paper), cycled until the mean unbalanced-force ratio is below
+   1e-3.  The particle density is then set so that the deposited specimen has
+   the measured bulk density (220 kg/m^3, section 3.1; see
+   :func:`specimen_packing`), the specimen is re-equilibrated, the top platen is
+   placed just above it and the state is saved as a checkpoint keyed by the
+   specimen parameters; every pressure and every later run with the same
+   parameters starts from it.
+3. **Microparameters** (4.1.3).  After loading the specimen the residue gets its
+   ``k`` (kn = ks) and ``mu``; local damping 0.7, viscous damping 0.
+4. **Compression** (4.1.4, :func:`compress`).  Classic servo (physics.md 6) on
+   the top platen to the target normal stress, held until the platen no longer
+   moves (criterion in :class:`RingShearConfig`).
+5. **Shearing** (:func:`shear`).  The bottom platen and both cylinders spin
+   about the axis at a constant angular velocity (clockwise seen from above, as
+   in the paper); the top platen stays servo-controlled vertically and does not
+   rotate.  The torque of the particles on the top platen gives
+   ``tau = 3 T / (2 pi (Ro^3 - Ri^3))`` (physics.md 8.1); the shear displacement
+   is ``Omega t r_m`` at the mean radius.  The angular velocity is chosen from
+   the inertial number (physics.md 4.5).
+6. **Strength** (:mod:`agridem.analysis.strength`, :mod:`agridem.analysis.envelope`).
+   Residual strength = mean shear stress over 60-100 mm of displacement, then a
+   least-squares Mohr-Coulomb envelope over the normal stresses.
+
+Pressures run concurrently in separate processes (:func:`run_ring_shear`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from agridem._version import __version__
+from agridem.engine.generate import Annulus, random_positions
+from agridem.engine.materials import Material
+from agridem.engine.mesh import serrated_annulus_mesh
+from agridem.engine.simulation import Simulation
+from agridem.errors import ConfigError, SimulationError
+
+__all__ = [
+    "RingShearConfig",
+    "RingShearResult",
+    "PressureRun",
+    "quick_config",
+    "build_vessel",
+    "prepare_specimen",
+    "specimen_packing",
+    "compress",
+    "shear",
+    "run_pressure",
+    "run_ring_shear",
+    "shear_rate_for",
+    "inertial_number",
+    "RESIDUE",
+    "PLATEN",
+    "SIDE",
+]
+
+RESIDUE = "residue"
+PLATEN = "platen"
+SIDE = "side"
+
+#: Bumped whenever the specimen-preparation procedure changes, so that cached
+#: specimens from an older procedure are not reused.
+SPECIMEN_PROCEDURE = 1
+
+_TRIANGULAR_FILL = {"triangular": 0.5, "rectangular": 1.0}
+
+
+# ============================================================================ configuration
+@dataclass
+class RingShearConfig:
+    """Every parameter of a virtual ring shear test (SI units).
+
+    Material
+        ``material``: a residue of the paper (``get_paper_material``); ``k`` and
+        ``mu`` default to its Table 6 values, ``measured_phi_deg`` to Table 1.
+        ``bulk_density`` (220 kg/m^3, section 3.1) fixes the particle density
+        unless ``particle_density`` is given (see :func:`specimen_packing`).
+
+    Vessel (paper 4.1.1)
+        Diameters 70 / 100 mm.  Platen serrations: ``n_ridges`` radial ridges of
+        ``ridge_height``, triangular profile, ``ridge_width_fraction`` of the
+        pitch (the rest is flat).  Defaults for the 2 mm spheres: 36 ridges
+        (pitch 10 degrees = 6.1 / 7.4 / 8.7 mm at the inner / mean / outer
+        radius, i.e. about 3-4 particle diameters, so that one or two particles
+        sit in each trough), 1 mm high (half a diameter: the trough holds a
+        particle below the crest line, deep enough to lock the first layer
+        without removing much specimen height), width fraction 0.5 (flanks of
+        about 28 degrees at the mean radius, so a particle in the trough is
+        pushed by a flank rather than sliding over the crest).  Friction 1 on
+        the platens (applied to particle-platen contacts as a pair property;
+        PFC's minimum rule would lower it to the particle's mu), 0 on the
+        cylinders.  ``test_rst.py`` checks that the particle layers next to the
+        platens follow them (no gross slip).
+
+    Specimen (4.1.2)
+        ``n_particles`` spheres of ``diameter``; generated at random in a loose
+        cloud of packing fraction ``generation_packing`` and deposited under
+        gravity with friction ``deposit_friction``; equilibrium when the mean
+        unbalanced-force ratio (physics.md 5) is below ``equilibrium_ratio``.
+
+    Compression (4.1.4)
+        Servo gain ``servo_gain`` (alpha_s of physics.md 6).  The platen "no
+        longer moves" when, over the last ``settle_window`` steps, it moved less
+        than ``settle_tolerance`` particle diameters, the measured stress is
+        within ``stress_tolerance`` of the target and the mean unbalanced-force
+        ratio is below ``equilibrium_ratio``.
+
+    Shearing
+        The angular velocity gives the inertial number ``inertial_number_target``
+        (physics.md 4.5) at the target stress, with the shear-band thickness
+        ``min(shear_band_diameters d, H)`` (the band cannot be thicker than the
+        specimen height ``H``); ``shear_speed`` (m/s at the mean radius)
+        overrides it, with a warning when the inertial number would exceed
+        ``inertial_number_limit``.  Shear to ``shear_displacement``; residual
+        strength = mean over ``residual_window`` (paper: 60-100 mm).  One CSV row
+        per ``record_interval`` of displacement holds averages of samples taken
+        every ``sample_every`` steps.
+    """
+
+    material: str = "flax"
+    k: float | None = None
+    mu: float | None = None
+    measured_phi_deg: float | None = None
+    pressures: tuple[float, ...] = (12.5e3, 25e3, 50e3)
+    n_particles: int = 9680
+    diameter: float = 2.0e-3
+    bulk_density: float = 220.0
+    particle_density: float | None = None
+    seed: int = 1
+    # vessel
+    r_inner: float = 0.035
+    r_outer: float = 0.050
+    n_ridges: int = 36
+    ridge_height: float = 1.0e-3
+    ridge_width_fraction: float = 0.5
+    ridge_profile: str = "triangular"
+    ridge_radial_bands: int = 3
+    platen_friction: float = 1.0
+    side_friction: float = 0.0
+    # specimen
+    deposit_friction: float = 0.05
+    generation_packing: float = 0.30
+    equilibrium_ratio: float = 1e-3
+    local_damping: float = 0.7
+    density_scale: float = 1.0
+    # compression
+    servo_gain: float = 0.5
+    settle_window: int = 2000
+    settle_tolerance: float = 1e-3
+    stress_tolerance: float = 0.01
+    max_compress_steps: int = 400_000
+    # shearing
+    shear_displacement: float = 0.100
+    residual_window: tuple[float, float] = (0.060, 0.100)
+    inertial_number_target: float = 9e-4
+    inertial_number_limit: float = 1e-3
+    shear_band_diameters: float = 10.0
+    shear_speed: float | None = None
+    record_interval: float = 0.5e-3
+    sample_every: int = 20
+    snapshots: int = 0
+    quick: bool = False
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        self.pressures = tuple(float(p) for p in self.pressures)
+        self.residual_window = (float(self.residual_window[0]), float(self.residual_window[1]))
+        self.validate()
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        def positive(name: str, value, unit: str = "") -> None:
+            if value is None or not math.isfinite(value) or not value > 0:
+                raise ConfigError(f"{name} = {value} must be > 0{' ' + unit if unit else ''}")
+
+        if not self.pressures:
+            raise ConfigError("pressures must list at least one normal stress (Pa)")
+        for p in self.pressures:
+            positive("normal stress", p, "Pa")
+        if self.k is not None:
+            positive("k", self.k, "N/m")
+        if self.mu is not None and not (math.isfinite(self.mu) and self.mu >= 0):
+            raise ConfigError(f"mu = {self.mu} must be >= 0")
+        if not (isinstance(self.n_particles, int) and self.n_particles >= 10):
+            raise ConfigError(f"n_particles = {self.n_particles} must be an integer >= 10")
+        positive("diameter", self.diameter, "m")
+        positive("bulk_density", self.bulk_density, "kg/m^3")
+        if self.particle_density is not None:
+            positive("particle_density", self.particle_density, "kg/m^3")
+        if not 0 < self.r_inner < self.r_outer:
+            raise ConfigError(f"radii r_inner = {self.r_inner}, r_outer = {self.r_outer} must "
+                              "satisfy 0 < r_inner < r_outer")
+        if self.r_outer - self.r_inner < 2 * self.diameter:
+            raise ConfigError(f"ring width {self.r_outer - self.r_inner} m is less than two "
+                              f"particle diameters ({self.diameter} m)")
+        if not (isinstance(self.n_ridges, int) and self.n_ridges >= 0):
+            raise ConfigError(f"n_ridges = {self.n_ridges} must be an integer >= 0 (0: flat)")
+        if self.n_ridges > 0:
+            positive("ridge_height", self.ridge_height, "m")
+        if self.ridge_profile not in _TRIANGULAR_FILL:
+            raise ConfigError(f"ridge_profile = {self.ridge_profile!r} is not one of "
+                              f"{sorted(_TRIANGULAR_FILL)}")
+        if not 0 < self.ridge_width_fraction <= 1:
+            raise ConfigError(f"ridge_width_fraction = {self.ridge_width_fraction} must be in (0, 1]")
+        for name in ("platen_friction", "side_friction", "deposit_friction"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} = {v} must be >= 0")
+        if not 0 < self.generation_packing < 0.38:
+            raise ConfigError(f"generation_packing = {self.generation_packing} must be in (0, 0.38)")
+        positive("equilibrium_ratio", self.equilibrium_ratio)
+        if not 0 <= self.local_damping < 1:
+            raise ConfigError(f"local_damping = {self.local_damping} must be in [0, 1)")
+        if not self.density_scale >= 1:
+            raise ConfigError(f"density_scale = {self.density_scale} must be >= 1")
+        if not 0 < self.servo_gain < 1:
+            raise ConfigError(f"servo_gain = {self.servo_gain} must be in (0, 1)")
+        positive("shear_displacement", self.shear_displacement, "m")
+        lo, hi = self.residual_window
+        if not 0 <= lo < hi:
+            raise ConfigError(f"residual_window = {self.residual_window} must satisfy 0 <= lo < hi")
+        if lo >= self.shear_displacement:
+            raise ConfigError(f"residual_window starts at {lo} m, beyond the shear displacement "
+                              f"{self.shear_displacement} m")
+        positive("inertial_number_target", self.inertial_number_target)
+        positive("inertial_number_limit", self.inertial_number_limit)
+        positive("shear_band_diameters", self.shear_band_diameters)
+        if self.shear_speed is not None:
+            positive("shear_speed", self.shear_speed, "m/s")
+        positive("record_interval", self.record_interval, "m")
+        if not self.sample_every >= 1:
+            raise ConfigError(f"sample_every = {self.sample_every} must be >= 1 step")
+        if self.snapshots < 0:
+            raise ConfigError(f"snapshots = {self.snapshots} must be >= 0")
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def r_mean(self) -> float:
+        return 0.5 * (self.r_inner + self.r_outer)
+
+    @property
+    def area(self) -> float:
+        """Nominal annulus area pi (Ro^2 - Ri^2) (m^2)."""
+        return math.pi * (self.r_outer ** 2 - self.r_inner ** 2)
+
+    @property
+    def torque_factor(self) -> float:
+        """``tau = torque_factor * T``: 3 / (2 pi (Ro^3 - Ri^3)) (physics.md 8.1)."""
+        return 3.0 / (2.0 * math.pi * (self.r_outer ** 3 - self.r_inner ** 3))
+
+    @property
+    def ridge_fill(self) -> float:
+        """Fraction of the ridge height occupied by ridge material (volume / (A h))."""
+        if self.n_ridges == 0:
+            return 0.0
+        return _TRIANGULAR_FILL[self.ridge_profile] * self.ridge_width_fraction
+
+    def resolved(self) -> "RingShearConfig":
+        """A copy with ``k``, ``mu`` and ``measured_phi_deg`` filled from the material data."""
+        from agridem.presets import get_paper_material
+
+        pm = get_paper_material(self.material)
+        if pm.kind != "residue":
+            raise ConfigError(f"material = {self.material!r} is a {pm.kind}; the ring shear test "
+                              "takes a crop residue (flax, canola, corn, oats, wheat)")
+        k = self.k if self.k is not None else float(pm.material.kn)
+        mu = self.mu if self.mu is not None else float(pm.material.mu)
+        phi = (self.measured_phi_deg if self.measured_phi_deg is not None
+               else pm.measured_internal_friction_deg)
+        return dataclasses.replace(self, material=pm.name, k=k, mu=mu, measured_phi_deg=phi)
+
+    def specimen_key(self) -> dict:
+        """The parameters that determine the deposited specimen (cache key)."""
+        keys = ("n_particles", "diameter", "bulk_density", "particle_density", "seed", "r_inner",
+                "r_outer", "n_ridges", "ridge_height", "ridge_width_fraction", "ridge_profile",
+                "ridge_radial_bands", "platen_friction", "side_friction", "deposit_friction",
+                "generation_packing", "equilibrium_ratio", "local_damping", "density_scale", "k")
+        d = {k: getattr(self, k) for k in keys}
+        d["procedure"] = SPECIMEN_PROCEDURE
+        return d
+
+    def specimen_hash(self) -> str:
+        blob = json.dumps(self.specimen_key(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["pressures"] = list(self.pressures)
+        d["residual_window"] = list(self.residual_window)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RingShearConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ConfigError(f"unknown ring shear option(s) {unknown}")
+        return cls(**d)
+
+
+def quick_config(**overrides) -> RingShearConfig:
+    """The reduced ring shear case for demos and tests (``--quick``).
+
+    Same vessel, same procedure, same inertial-number limit; fewer and larger
+    particles (see ``QUICK`` below for the numbers and docs/ring_shear.md for the
+    check against the full ring).
+    """
+    params = dict(QUICK)
+    params.update(overrides)
+    params["quick"] = True
+    return RingShearConfig(**params)
+
+
+#: The quick case: 4 mm spheres (1,210 of them fill the same specimen volume as
+#: 9,680 spheres of 2 mm), serrations scaled with the particle size (18 ridges,
+#: 2 mm high), sheared to 40 mm with the residual window at 20-40 mm.
+QUICK: dict[str, Any] = dict(
+    n_particles=1210,
+    diameter=4.0e-3,
+    n_ridges=18,
+    ridge_height=2.0e-3,
+    ridge_radial_bands=2,
+    shear_displacement=0.040,
+    residual_window=(0.020, 0.040),
+    record_interval=1.0e-3,
+    settle_window=1000,
+)
+
+
+# ============================================================================ physics helpers
+def inertial_number(omega: float, cfg: RingShearConfig, stress: float, height: float,
+                    density: float) -> float:
+    """``I = gamma_dot d / sqrt(p / rho')`` with ``gamma_dot = Omega r_m / h_b`` (physics.md 4.5).
+
+    ``h_b = min(shear_band_diameters d, height)``; ``density`` is the inertial
+    (scaled) particle density.
+    """
+    hb = min(cfg.shear_band_diameters * cfg.diameter, height)
+    if stress <= 0:
+        return math.inf
+    return abs(omega) * cfg.r_mean / hb * cfg.diameter / math.sqrt(stress / density)
+
+
+def shear_rate_for(cfg: RingShearConfig, stress: float, height: float, density: float) -> float:
+    """Angular velocity (rad/s) that gives ``inertial_number_target`` at ``stress``."""
+    hb = min(cfg.shear_band_diameters * cfg.diameter, height)
+    return cfg.inertial_number_target * math.sqrt(stress / density) * hb / (cfg.diameter * cfg.r_mean)
+
+
+# ============================================================================ vessel
+def _materials(cfg: RingShearConfig, density: float, mu: float) -> list[Material]:
+    k = float(cfg.k)
+    return [
+        Material(RESIDUE, kn=k, ks=k, mu=mu, density=density, local_damping=cfg.local_damping),
+        # Wall stiffness equal to the residue's: the harmonic convention then gives the
+        # contact stiffness k for particle-wall contacts too.
+        Material(PLATEN, kn=k, ks=k, mu=cfg.platen_friction),
+        Material(SIDE, kn=k, ks=k, mu=cfg.side_friction),
+    ]
+
+
+def _platen_mesh(cfg: RingShearConfig, z: float, facing: str):
+    if cfg.n_ridges == 0:
+        from agridem.engine.mesh import annulus_mesh
+
+        return annulus_mesh(cfg.r_inner, cfg.r_outer, z, 144, normal_up=(facing == "up"))
+    return serrated_annulus_mesh(cfg.r_inner, cfg.r_outer, z, cfg.n_ridges, cfg.ridge_height,
+                                 cfg.ridge_width_fraction, cfg.ridge_profile, facing,
+                                 cfg.ridge_radial_bands)
+
+
+def build_vessel(sim: Simulation, cfg: RingShearConfig, height: float) -> dict:
+    """Add the bottom platen and the two cylinders (axis = z through the origin).
+
+    The bottom platen's base plane is ``z = 0``; the cylinders reach from
+    ``-ridge_height`` to ``height``.  Returns the wall handles by name.
+    """
+    bottom = _platen_mesh(cfg, 0.0, "up")
+    walls = {
+        "bottom": sim.add_mesh("bottom", bottom.vertices, bottom.triangles, PLATEN,
+                               center=(0.0, 0.0, 0.0)),
+        "inner": sim.add_cylinder("inner", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), cfg.r_inner,
+                                  -cfg.diameter, height, SIDE, inner=False),
+        "outer": sim.add_cylinder("outer", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), cfg.r_outer,
+                                  -cfg.diameter, height, SIDE, inner=True),
+    }
+    # Paper 4.1.1: friction 1 on the platens.  Applied to the particle-platen contacts
+    # directly (the minimum rule of inheritance would give the particle's own mu).
+    sim.set_pair_properties(RESIDUE, PLATEN, mu=cfg.platen_friction)
+    return walls
+
+
+def add_top_platen(sim: Simulation, cfg: RingShearConfig, z_base: float):
+    top = _platen_mesh(cfg, z_base, "down")
+    return sim.add_mesh("top", top.vertices, top.triangles, PLATEN, center=(0.0, 0.0, z_base))
+
+
+# ============================================================================ specimen
+def _surface_height(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig) -> float:
+    """Mean height of the specimen's free surface.
+
+    The annulus is divided into cells about two diameters wide (angular x radial);
+    in each cell the top of the highest particle is taken, and the surface is the
+    mean over the cells.
+    """
+    r = np.hypot(pos[:, 0], pos[:, 1])
+    th = np.arctan2(pos[:, 1], pos[:, 0])
+    width = cfg.r_outer - cfg.r_inner
+    nr = max(1, int(width / (2 * cfg.diameter)))
+    nt = max(4, int(2 * math.pi * cfg.r_mean / (2 * cfg.diameter)))
+    ir = np.clip(((r - cfg.r_inner) / width * nr).astype(int), 0, nr - 1)
+    it = np.clip(((th + math.pi) / (2 * math.pi) * nt).astype(int), 0, nt - 1)
+    cell = ir * nt + it
+    top = np.full(nr * nt, np.nan)
+    np.fmax.at(top, cell, pos[:, 2] + rad)
+    return float(np.nanmean(top))
+
+
+def specimen_packing(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig,
+                     z_bottom: float = 0.0) -> dict:
+    """Packing of the deposited specimen and the particle density that gives the bulk density.
+
+    ``H`` = mean free-surface height (:func:`_surface_height`) above the bottom
+    platen's base plane; specimen volume ``V = A H - V_ridges`` with
+    ``V_ridges = A h_ridge f`` (``f`` = ridge fill, 1/4 for the default
+    triangular ridges); packing fraction ``phi_p = V_solid / V``; and the
+    particle density ``rho_p = rho_bulk / phi_p``, so that the deposited specimen
+    weighs ``rho_bulk V`` -- the dry bulk density measured "upon placement of the
+    material on the specimen container" (paper 3.1).
+    """
+    h = _surface_height(pos, rad, cfg) - z_bottom
+    v_ridges = cfg.area * cfg.ridge_height * cfg.ridge_fill if cfg.n_ridges else 0.0
+    volume = cfg.area * h - v_ridges
+    solid = float((4.0 / 3.0 * math.pi * rad ** 3).sum())
+    phi = solid / volume
+    return {"surface_height_m": h, "specimen_volume_m3": volume, "solid_volume_m3": solid,
+            "packing_fraction": phi, "particle_density": cfg.bulk_density / phi}
+
+
+def _cache_dir(cache_dir) -> Path:
+    if cache_dir is not None:
+        return Path(cache_dir)
+    env = os.environ.get("AGRIDEM_CACHE")
+    if env:
+        return Path(env) / "specimens"
+    return Path.home() / ".cache" / "agridem" / "specimens"
+
+
+def specimen_path(cfg: RingShearConfig, cache_dir=None) -> Path:
+    return _cache_dir(cache_dir) / f"rst_specimen_{cfg.specimen_hash()}.npz"
+
+
+def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], None] | None = None,
+                     threads: int | None = None) -> tuple[Path, dict]:
+    """Deposit and settle the specimen, or reuse the cached one with the same parameters.
+
+    Returns ``(checkpoint path, info)``; ``info`` (also stored next to the
+    checkpoint as JSON) holds the packing, the particle density and the timing.
+    """
+    cfg = cfg if cfg.k is not None else cfg.resolved()
+    path = specimen_path(cfg, cache_dir)
+    meta_path = path.with_suffix(".json")
+    if path.is_file() and meta_path.is_file():
+        info = json.loads(meta_path.read_text())
+        info["reused"] = True
+        return path, info
+    say = log or (lambda s: None)
+    t0 = time.perf_counter()
+    sim = Simulation(gravity=(0.0, 0.0, -9.81), density_scale=cfg.density_scale, seed=cfg.seed,
+                     threads=threads)
+    radius = 0.5 * cfg.diameter
+    # Nominal density for the deposition; replaced once the packing is known.  Gravity
+    # deposition of spheres with linear springs hardly depends on the density (overlaps
+    # m g / k are ~1e-6 d), so the packing measured with it holds for the final one.
+    rho0 = cfg.particle_density or cfg.bulk_density / 0.6
+    for m in _materials(cfg, rho0, cfg.deposit_friction):
+        sim.add_material(m)
+    solid = cfg.n_particles * 4.0 / 3.0 * math.pi * radius ** 3
+    cloud_h = solid / (cfg.area * cfg.generation_packing)
+    z0 = cfg.ridge_height + 0.25 * cfg.diameter
+    z1 = z0 + cloud_h + cfg.diameter
+    walls = build_vessel(sim, cfg, z1 + 2 * cfg.diameter)
+    region = Annulus((0.0, 0.0), cfg.r_inner, cfg.r_outer, z0, z1)
+    pos, rad = random_positions(sim.rng, region, radius, count=cfg.n_particles)
+    sim.add_balls(pos, rad, RESIDUE)
+    sim.domain = ((-2 * cfg.r_outer, -2 * cfg.r_outer, -0.05),
+                  (2 * cfg.r_outer, 2 * cfg.r_outer, z1 + 0.05))
+    say(f"depositing {cfg.n_particles} particles (d = {cfg.diameter * 1e3:g} mm, "
+        f"mu = {cfg.deposit_friction})")
+    ok = sim.solve(cfg.equilibrium_ratio, "mean", check_every=500, max_steps=3_000_000)
+    if not ok:
+        raise SimulationError("specimen deposition did not reach the equilibrium ratio "
+                              f"{cfg.equilibrium_ratio} in 3e6 steps")
+    steps_deposit = sim.step
+    packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
+    density = cfg.particle_density or packing["particle_density"]
+    if density != rho0:
+        sim.update_material(RESIDUE, density=density)
+        sim.solve(cfg.equilibrium_ratio, "mean", check_every=200, max_steps=1_000_000)
+    packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
+    ztop = float((sim.balls.pos[:, 2] + sim.balls.radius).max())
+    add_top_platen(sim, cfg, ztop + cfg.ridge_height + 0.1 * cfg.diameter)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sim.save_checkpoint(path)
+    info = {
+        "specimen_key": cfg.specimen_key(),
+        "particle_density": density,
+        "particle_density_derived": cfg.particle_density is None,
+        "bulk_density_target": cfg.bulk_density,
+        "bulk_density": float(sim.balls.mass.sum() / packing["specimen_volume_m3"]),
+        **packing,
+        "deposit_steps": steps_deposit,
+        "steps": sim.step,
+        "unbalanced_ratio": sim.unbalanced_ratio("mean"),
+        "coordination_number": sim.coordination_number(),
+        "wall_s": time.perf_counter() - t0,
+        "version": __version__,
+        "reused": False,
+    }
+    tmp = meta_path.with_name(meta_path.name + ".tmp")
+    tmp.write_text(json.dumps(info, indent=2))
+    os.replace(tmp, meta_path)
+    say(f"specimen ready: packing {packing['packing_fraction']:.3f}, particle density "
+        f"{density:.1f} kg/m^3 ({time.perf_counter() - t0:.0f} s)")
+    del walls
+    return path, info

@@ -1,0 +1,50 @@
+"""The command line: version, benchmark output keys, clear errors on bad input."""
+import json
+import subprocess
+import sys
+
+from typer.testing import CliRunner
+
+from agridem import __version__
+from agridem.cli import app
+
+runner = CliRunner()
+
+
+def test_version():
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0
+    assert __version__ in r.output
+
+
+def test_bench_b1_json(tmp_path):
+    out = tmp_path / "b1.json"
+    r = runner.invoke(app, ["bench", "b1", "--particles", "400", "--steps", "300", "--threads",
+                            "1", "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    data = json.loads(out.read_text())
+    for key in ("particle_steps_per_s", "pp_contacts", "wall_contacts", "coordination_number",
+                "bed_height_m", "kinetic_energy_j", "wall_s", "threads"):
+        assert key in data
+    assert data["threads"] == 1
+    assert data["particle_steps_per_s"] > 0
+    # 400 balls on a lattice starting 2.2 mm apart: after 300 steps (3 ms) of free fall no
+    # ball has travelled 0.2 mm, so nothing touches yet, and the top is still near 9 layers.
+    assert 0.018 < data["bed_height_m"] < 0.03
+
+
+def test_bad_option_names_field_value_and_range():
+    # Run as a real process: the message must come without a traceback.
+    p = subprocess.run([sys.executable, "-m", "agridem.cli", "bench", "b1", "--particles", "5"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "--particles = 5" in p.stderr and "100.." in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_verify_unknown_selection():
+    p = subprocess.run([sys.executable, "-m", "agridem.cli", "verify", "-k", "no-such-case"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "no-such-case" in p.stderr
+    assert "Traceback" not in p.stderr
