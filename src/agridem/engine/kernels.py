@@ -56,31 +56,52 @@ def pair_forces(B, C, props, dt):
 
 @njit(cache=True, fastmath=FAST)
 def _pair_chunk(B, C, props, dt, k0, k1):
-    m = C.pi.shape[0]
-    has_bonds = C.bstate.shape[0] == m and m > 0
+    # Local names for the arrays: numba then keeps their metadata in registers
+    # instead of re-reading it through the tuple after every store.
+    b_pos = B.pos
+    b_vel = B.vel
+    b_spin = B.spin
+    b_radius = B.radius
+    b_inv_mass = B.inv_mass
+    b_material = B.material
+    c_pi = C.pi
+    c_pj = C.pj
+    c_fs = C.fs
+    c_fn = C.fn
+    c_nold = C.nold
+    c_cflag = C.cflag
+    c_force = C.force
+    c_arm = C.arm
+    c_e_slip = C.e_slip
+    c_e_dash = C.e_dash
+    c_bstate = C.bstate
+    m = c_pi.shape[0]
+    has_bonds = c_bstate.shape[0] == m and m > 0
     for k in range(k0, k1):
-        i = C.pi[k]
-        j = C.pj[k]
-        dx = B.pos[j, 0] - B.pos[i, 0]
-        dy = B.pos[j, 1] - B.pos[i, 1]
-        dz = B.pos[j, 2] - B.pos[i, 2]
+        i = c_pi[k]
+        j = c_pj[k]
+        dx = b_pos[j, 0] - b_pos[i, 0]
+        dy = b_pos[j, 1] - b_pos[i, 1]
+        dz = b_pos[j, 2] - b_pos[i, 2]
         dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        ri = B.radius[i]
-        rj = B.radius[j]
+        ri = b_radius[i]
+        rj = b_radius[j]
         gap = dist - ri - rj
-        p = props[B.material[i], B.material[j]]
-        bonded = has_bonds and C.bstate[k] == BONDED
+        p = props[b_material[i], b_material[j]]
+        bonded = has_bonds and c_bstate[k] == BONDED
         if (gap > p[6] and not bonded) or dist == 0.0:
-            # p[6] is the reference gap; an inactive contact carries nothing.
-            if C.cflag[k] != 0:
-                linear_law(k, C.fs, C.fn, C.nold, C.cflag, C.e_slip, C.e_dash, p, gap,
+            # p[6] is the reference gap; an inactive contact carries nothing. Its
+            # force rows are zeroed once, when it opens (cflag then reads 0), so
+            # most inactive candidates cost a distance test and no stores.
+            if c_cflag[k] != 0:
+                linear_law(k, c_fs, c_fn, c_nold, c_cflag, c_e_slip, c_e_dash, p, gap,
                            0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, dt, False)
-                C.cflag[k] = 0
-            C.force[k, 0] = 0.0
-            C.force[k, 1] = 0.0
-            C.force[k, 2] = 0.0
-            C.arm[k, 0] = 0.0
-            C.arm[k, 1] = 0.0
+                c_cflag[k] = 0
+                c_force[k, 0] = 0.0
+                c_force[k, 1] = 0.0
+                c_force[k, 2] = 0.0
+                c_arm[k, 0] = 0.0
+                c_arm[k, 1] = 0.0
             continue
         inv = 1.0 / dist
         nx = dx * inv
@@ -89,24 +110,24 @@ def _pair_chunk(B, C, props, dt, k0, k1):
         ai = ri + 0.5 * gap
         aj = rj + 0.5 * gap
         # Contact-point velocities: u = v + w x r, r = +ai n (end1), -aj n (end2).
-        wi0 = B.spin[i, 0]
-        wi1 = B.spin[i, 1]
-        wi2 = B.spin[i, 2]
-        wj0 = B.spin[j, 0]
-        wj1 = B.spin[j, 1]
-        wj2 = B.spin[j, 2]
-        u1x = B.vel[i, 0] + ai * (wi1 * nz - wi2 * ny)
-        u1y = B.vel[i, 1] + ai * (wi2 * nx - wi0 * nz)
-        u1z = B.vel[i, 2] + ai * (wi0 * ny - wi1 * nx)
-        u2x = B.vel[j, 0] - aj * (wj1 * nz - wj2 * ny)
-        u2y = B.vel[j, 1] - aj * (wj2 * nx - wj0 * nz)
-        u2z = B.vel[j, 2] - aj * (wj0 * ny - wj1 * nx)
+        wi0 = b_spin[i, 0]
+        wi1 = b_spin[i, 1]
+        wi2 = b_spin[i, 2]
+        wj0 = b_spin[j, 0]
+        wj1 = b_spin[j, 1]
+        wj2 = b_spin[j, 2]
+        u1x = b_vel[i, 0] + ai * (wi1 * nz - wi2 * ny)
+        u1y = b_vel[i, 1] + ai * (wi2 * nx - wi0 * nz)
+        u1z = b_vel[i, 2] + ai * (wi0 * ny - wi1 * nx)
+        u2x = b_vel[j, 0] - aj * (wj1 * nz - wj2 * ny)
+        u2y = b_vel[j, 1] - aj * (wj2 * nx - wj0 * nz)
+        u2z = b_vel[j, 2] - aj * (wj0 * ny - wj1 * nx)
         ddx = (u2x - u1x) * dt
         ddy = (u2y - u1y) * dt
         ddz = (u2z - u1z) * dt
         twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
-        mass_c = 1.0 / (B.inv_mass[i] + B.inv_mass[j])
-        fx, fy, fz = linear_law(k, C.fs, C.fn, C.nold, C.cflag, C.e_slip, C.e_dash, p, gap,
+        mass_c = 1.0 / (b_inv_mass[i] + b_inv_mass[j])
+        fx, fy, fz = linear_law(k, c_fs, c_fn, c_nold, c_cflag, c_e_slip, c_e_dash, p, gap,
                                 nx, ny, nz, ddx, ddy, ddz, twist, mass_c, dt, bonded)
         if bonded and p[P_MODEL] == MODEL_PBOND:
             bx, by, bz = bond_law(k, C, p, ri, rj, nx, ny, nz, ddx, ddy, ddz,
@@ -114,15 +135,15 @@ def _pair_chunk(B, C, props, dt, k0, k1):
             fx += bx
             fy += by
             fz += bz
-        C.force[k, 0] = fx
-        C.force[k, 1] = fy
-        C.force[k, 2] = fz
-        C.arm[k, 0] = ai
-        C.arm[k, 1] = aj
-        C.nold[k, 0] = nx
-        C.nold[k, 1] = ny
-        C.nold[k, 2] = nz
-        C.cflag[k] |= F_NORMAL
+        c_force[k, 0] = fx
+        c_force[k, 1] = fy
+        c_force[k, 2] = fz
+        c_arm[k, 0] = ai
+        c_arm[k, 1] = aj
+        c_nold[k, 0] = nx
+        c_nold[k, 1] = ny
+        c_nold[k, 2] = nz
+        c_cflag[k] |= F_NORMAL
 
 
 @njit(cache=True, inline="always")
@@ -211,12 +232,57 @@ def advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max):
 
 @njit(cache=True, fastmath=FAST)
 def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
-    n = B.pos.shape[0]
-    has_moment = C.mbb.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
+    # Local names for the arrays: numba then keeps their metadata in registers
+    # instead of re-reading it through the tuple after every store.
+    b_pos = B.pos
+    b_vel = B.vel
+    b_spin = B.spin
+    b_force = B.force
+    b_torque = B.torque
+    b_accel = B.accel
+    b_ang_accel = B.ang_accel
+    b_radius = B.radius
+    b_mass = B.mass
+    b_inv_mass = B.inv_mass
+    b_inv_inertia = B.inv_inertia
+    b_material = B.material
+    b_fixed = B.fixed
+    b_damping = B.damping
+    b_pos_build = B.pos_build
+    b_e_damp = B.e_damp
+    c_row_ptr = C.row_ptr
+    c_pi = C.pi
+    c_col_ptr = C.col_ptr
+    c_col_idx = C.col_idx
+    c_nold = C.nold
+    c_force = C.force
+    c_arm = C.arm
+    c_bstate = C.bstate
+    c_mbt = C.mbt
+    c_mbb = C.mbb
+    w_row_ptr = WC.row_ptr
+    w_piece = WC.piece
+    w_fs = WC.fs
+    w_fn = WC.fn
+    w_nold = WC.nold
+    w_cflag = WC.cflag
+    w_force = WC.force
+    w_arm = WC.arm
+    w_point = WC.point
+    w_e_slip = WC.e_slip
+    w_e_dash = WC.e_dash
+    w_e_work = WC.e_work
+    w_q = WC.q
+    w_gap = WC.gap
+    w_nrm = WC.nrm
+    w_feature = WC.feature
+    w_keep = WC.keep
+    n = b_pos.shape[0]
+    has_moment = c_mbb.shape[0] == c_pi.shape[0] and c_pi.shape[0] > 0
     dmax = 0.0
     bad = 0.0
     for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-        m = B.mass[i]
+        m = b_mass[i]
         fx = m * gravity[0]
         fy = m * gravity[1]
         fz = m * gravity[2]
@@ -224,140 +290,140 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
         ty = 0.0
         tz = 0.0
         # Pairs where i is end1: force -F at arm ai along +n.
-        for k in range(C.row_ptr[i], C.row_ptr[i + 1]):
-            gx = C.force[k, 0]
-            gy = C.force[k, 1]
-            gz = C.force[k, 2]
-            a = C.arm[k, 0]
-            nx = C.nold[k, 0]
-            ny = C.nold[k, 1]
-            nz = C.nold[k, 2]
+        for k in range(c_row_ptr[i], c_row_ptr[i + 1]):
+            gx = c_force[k, 0]
+            gy = c_force[k, 1]
+            gz = c_force[k, 2]
+            a = c_arm[k, 0]
+            nx = c_nold[k, 0]
+            ny = c_nold[k, 1]
+            nz = c_nold[k, 2]
             fx -= gx
             fy -= gy
             fz -= gz
             tx -= a * (ny * gz - nz * gy)
             ty -= a * (nz * gx - nx * gz)
             tz -= a * (nx * gy - ny * gx)
-            if has_moment and C.bstate[k] == BONDED:
-                tx -= C.mbt[k] * nx + C.mbb[k, 0]
-                ty -= C.mbt[k] * ny + C.mbb[k, 1]
-                tz -= C.mbt[k] * nz + C.mbb[k, 2]
+            if has_moment and c_bstate[k] == BONDED:
+                tx -= c_mbt[k] * nx + c_mbb[k, 0]
+                ty -= c_mbt[k] * ny + c_mbb[k, 1]
+                tz -= c_mbt[k] * nz + c_mbb[k, 2]
         # Pairs where i is end2: force +F at arm aj along -n.
-        for q in range(C.col_ptr[i], C.col_ptr[i + 1]):
-            k = C.col_idx[q]
-            gx = C.force[k, 0]
-            gy = C.force[k, 1]
-            gz = C.force[k, 2]
-            a = C.arm[k, 1]
-            nx = C.nold[k, 0]
-            ny = C.nold[k, 1]
-            nz = C.nold[k, 2]
+        for q in range(c_col_ptr[i], c_col_ptr[i + 1]):
+            k = c_col_idx[q]
+            gx = c_force[k, 0]
+            gy = c_force[k, 1]
+            gz = c_force[k, 2]
+            a = c_arm[k, 1]
+            nx = c_nold[k, 0]
+            ny = c_nold[k, 1]
+            nz = c_nold[k, 2]
             fx += gx
             fy += gy
             fz += gz
             tx -= a * (ny * gz - nz * gy)
             ty -= a * (nz * gx - nx * gz)
             tz -= a * (nx * gy - ny * gx)
-            if has_moment and C.bstate[k] == BONDED:
-                tx += C.mbt[k] * nx + C.mbb[k, 0]
-                ty += C.mbt[k] * ny + C.mbb[k, 1]
-                tz += C.mbt[k] * nz + C.mbb[k, 2]
+            if has_moment and c_bstate[k] == BONDED:
+                tx += c_mbt[k] * nx + c_mbb[k, 0]
+                ty += c_mbt[k] * ny + c_mbb[k, 1]
+                tz += c_mbt[k] * nz + c_mbb[k, 2]
         # Wall contacts of ball i.
-        w0 = WC.row_ptr[i]
-        w1 = WC.row_ptr[i + 1]
+        w0 = w_row_ptr[i]
+        w1 = w_row_ptr[i + 1]
         if w1 > w0:
-            x = B.pos[i, 0]
-            y = B.pos[i, 1]
-            z = B.pos[i, 2]
-            r = B.radius[i]
+            x = b_pos[i, 0]
+            y = b_pos[i, 1]
+            z = b_pos[i, 2]
+            r = b_radius[i]
             meshes = False
             for k in range(w0, w1):
-                pc = WC.piece[k]
+                pc = w_piece[k]
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
                     Wl.ptype[pc], Wl.geom[pc], Wl.pflags[pc], x, y, z, r)
-                WC.q[k, 0] = qx
-                WC.q[k, 1] = qy
-                WC.q[k, 2] = qz
-                WC.nrm[k, 0] = nx
-                WC.nrm[k, 1] = ny
-                WC.nrm[k, 2] = nz
-                WC.gap[k] = gap
-                WC.feature[k] = feat
-                pw = props[B.material[i], Wl.material[Wl.pwall[pc]]]
-                WC.keep[k] = 1 if (ok and gap <= pw[6]) else 0
+                w_q[k, 0] = qx
+                w_q[k, 1] = qy
+                w_q[k, 2] = qz
+                w_nrm[k, 0] = nx
+                w_nrm[k, 1] = ny
+                w_nrm[k, 2] = nz
+                w_gap[k] = gap
+                w_feature[k] = feat
+                pw = props[b_material[i], Wl.material[Wl.pwall[pc]]]
+                w_keep[k] = 1 if (ok and gap <= pw[6]) else 0
                 if Wl.ptype[pc] == TRIANGLE:
                     meshes = True
             if meshes:
-                _resolve_facets(WC, Wl, props, B.material[i], w0, w1, r)
+                _resolve_facets(WC, Wl, props, b_material[i], w0, w1, r)
             for k in range(w0, w1):
-                pc = WC.piece[k]
+                pc = w_piece[k]
                 w = Wl.pwall[pc]
-                pw = props[B.material[i], Wl.material[w]]
-                if WC.keep[k] == 0:
-                    if WC.cflag[k] != 0:
-                        linear_law(k, WC.fs, WC.fn, WC.nold, WC.cflag, WC.e_slip, WC.e_dash,
+                pw = props[b_material[i], Wl.material[w]]
+                if w_keep[k] == 0:
+                    if w_cflag[k] != 0:
+                        linear_law(k, w_fs, w_fn, w_nold, w_cflag, w_e_slip, w_e_dash,
                                    pw, 1e300, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, dt,
                                    False)
-                        WC.cflag[k] = 0
-                    WC.force[k, 0] = 0.0
-                    WC.force[k, 1] = 0.0
-                    WC.force[k, 2] = 0.0
-                    WC.arm[k] = 0.0
+                        w_cflag[k] = 0
+                    w_force[k, 0] = 0.0
+                    w_force[k, 1] = 0.0
+                    w_force[k, 2] = 0.0
+                    w_arm[k] = 0.0
                     continue
-                nx = WC.nrm[k, 0]
-                ny = WC.nrm[k, 1]
-                nz = WC.nrm[k, 2]
-                gap = WC.gap[k]
+                nx = w_nrm[k, 0]
+                ny = w_nrm[k, 1]
+                nz = w_nrm[k, 2]
+                gap = w_gap[k]
                 a = r + 0.5 * gap
                 cx = x + a * nx
                 cy = y + a * ny
                 cz = z + a * nz
-                w0x = B.spin[i, 0]
-                w0y = B.spin[i, 1]
-                w0z = B.spin[i, 2]
-                u1x = B.vel[i, 0] + a * (w0y * nz - w0z * ny)
-                u1y = B.vel[i, 1] + a * (w0z * nx - w0x * nz)
-                u1z = B.vel[i, 2] + a * (w0x * ny - w0y * nx)
+                w0x = b_spin[i, 0]
+                w0y = b_spin[i, 1]
+                w0z = b_spin[i, 2]
+                u1x = b_vel[i, 0] + a * (w0y * nz - w0z * ny)
+                u1y = b_vel[i, 1] + a * (w0z * nx - w0x * nz)
+                u1z = b_vel[i, 2] + a * (w0x * ny - w0y * nx)
                 u2x, u2y, u2z = _wall_point_velocity(Wl, w, cx, cy, cz)
                 twist = 0.5 * ((w0x + Wl.spin[w, 0]) * nx + (w0y + Wl.spin[w, 1]) * ny
                                + (w0z + Wl.spin[w, 2]) * nz) * dt
-                gx, gy, gz = linear_law(k, WC.fs, WC.fn, WC.nold, WC.cflag, WC.e_slip,
-                                        WC.e_dash, pw, gap, nx, ny, nz, (u2x - u1x) * dt,
+                gx, gy, gz = linear_law(k, w_fs, w_fn, w_nold, w_cflag, w_e_slip,
+                                        w_e_dash, pw, gap, nx, ny, nz, (u2x - u1x) * dt,
                                         (u2y - u1y) * dt, (u2z - u1z) * dt, twist,
-                                        1.0 / B.inv_mass[i], dt, False)
-                WC.nold[k, 0] = nx
-                WC.nold[k, 1] = ny
-                WC.nold[k, 2] = nz
-                WC.cflag[k] |= F_NORMAL
-                WC.force[k, 0] = gx
-                WC.force[k, 1] = gy
-                WC.force[k, 2] = gz
-                WC.arm[k] = a
-                WC.point[k, 0] = cx
-                WC.point[k, 1] = cy
-                WC.point[k, 2] = cz
-                WC.e_work[k] -= (gx * u2x + gy * u2y + gz * u2z) * dt
+                                        1.0 / b_inv_mass[i], dt, False)
+                w_nold[k, 0] = nx
+                w_nold[k, 1] = ny
+                w_nold[k, 2] = nz
+                w_cflag[k] |= F_NORMAL
+                w_force[k, 0] = gx
+                w_force[k, 1] = gy
+                w_force[k, 2] = gz
+                w_arm[k] = a
+                w_point[k, 0] = cx
+                w_point[k, 1] = cy
+                w_point[k, 2] = cz
+                w_e_work[k] -= (gx * u2x + gy * u2y + gz * u2z) * dt
                 fx -= gx
                 fy -= gy
                 fz -= gz
                 tx -= a * (ny * gz - nz * gy)
                 ty -= a * (nz * gx - nx * gz)
                 tz -= a * (nx * gy - ny * gx)
-        B.force[i, 0] = fx
-        B.force[i, 1] = fy
-        B.force[i, 2] = fz
-        B.torque[i, 0] = tx
-        B.torque[i, 1] = ty
-        B.torque[i, 2] = tz
+        b_force[i, 0] = fx
+        b_force[i, 1] = fy
+        b_force[i, 2] = fz
+        b_torque[i, 0] = tx
+        b_torque[i, 1] = ty
+        b_torque[i, 2] = tz
         # Local damping (physics.md 3.1, sign from the mid-step velocity, A-11), kick, drift.
-        alpha = B.damping[i]
-        im = B.inv_mass[i]
-        ii = B.inv_inertia[i]
-        fixed = B.fixed[i]
+        alpha = b_damping[i]
+        im = b_inv_mass[i]
+        ii = b_inv_inertia[i]
+        fixed = b_fixed[i]
         ed = 0.0
         for d in range(3):
-            f = B.force[i, d]
-            v = B.vel[i, d]
+            f = b_force[i, d]
+            v = b_vel[i, d]
             if alpha > 0.0:
                 vm = v + 0.5 * dt * f * im
                 if vm > 0.0:
@@ -373,11 +439,11 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 acc = 0.0
             vn = v + dt * acc
             ed -= fdamp * 0.5 * (v + vn) * dt
-            B.accel[i, d] = acc
-            B.vel[i, d] = vn
-            B.pos[i, d] += dt * vn
-            t = B.torque[i, d]
-            s = B.spin[i, d]
+            b_accel[i, d] = acc
+            b_vel[i, d] = vn
+            b_pos[i, d] += dt * vn
+            t = b_torque[i, d]
+            s = b_spin[i, d]
             if alpha > 0.0:
                 sm = s + 0.5 * dt * t * ii
                 if sm > 0.0:
@@ -393,12 +459,12 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 aa = 0.0
             sn = s + dt * aa
             ed -= tdamp * 0.5 * (s + sn) * dt
-            B.ang_accel[i, d] = aa
-            B.spin[i, d] = sn
-        B.e_damp[i] += ed
-        ex = B.pos[i, 0] - B.pos_build[i, 0]
-        ey = B.pos[i, 1] - B.pos_build[i, 1]
-        ez = B.pos[i, 2] - B.pos_build[i, 2]
+            b_ang_accel[i, d] = aa
+            b_spin[i, d] = sn
+        b_e_damp[i] += ed
+        ex = b_pos[i, 0] - b_pos_build[i, 0]
+        ey = b_pos[i, 1] - b_pos_build[i, 1]
+        ez = b_pos[i, 2] - b_pos_build[i, 2]
         d2 = ex * ex + ey * ey + ez * ez
         if d2 > dmax:
             dmax = d2

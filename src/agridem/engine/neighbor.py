@@ -20,7 +20,9 @@ from agridem.engine.arrays import Balls, Pairs, WallContacts, Walls
 from agridem.engine.geometry import TRIANGLE, piece_contact
 from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION
 
-MAX_CELLS_PER_BALL = 8
+# Rows per parallel task: the row kernels take whole tables as arguments, and
+# passing those per row would cost more than the work.
+ROWS = 256
 
 
 @njit(cache=True)
@@ -88,47 +90,48 @@ def _pair_rows(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_pt
     """Count (``pj`` empty) or fill (``row_ptr`` given) the candidate rows."""
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
-    for i in prange(n):
-        counts[i] = _pair_row(pos, radius, lo, cs, dims, cell_start, order, margin, old,
-                              row_ptr, pj, i)
+    for c in prange((n + ROWS - 1) // ROWS):
+        _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj,
+                  c * ROWS, min(n, (c + 1) * ROWS), counts)
     return counts
 
 
 @njit(cache=True)
-def _pair_row(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj, i):
-    fill = pj.shape[0] > 0
-    has_bonds = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
-    cx, cy, cz = _cell_of(pos[i, 0], pos[i, 1], pos[i, 2], lo, cs, dims)
-    cnt = 0
-    base = row_ptr[i] if fill else 0
-    for zz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
-        for yy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
-            for xx in range(max(cx - 1, 0), min(cx + 2, dims[0])):
-                c = (zz * dims[1] + yy) * dims[0] + xx
-                for q in range(cell_start[c], cell_start[c + 1]):
-                    j = order[q]
-                    if j > i and _is_candidate(pos, radius, i, j, margin):
-                        if fill:
-                            pj[base + cnt] = j
-                        cnt += 1
-    if has_bonds and i < old.row_ptr.shape[0] - 1:
-        # An intact bond keeps its pair in the list however far it stretches.
-        for k in range(old.row_ptr[i], old.row_ptr[i + 1]):
-            j = old.pj[k]
-            if old.bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
-                if fill:
-                    pj[base + cnt] = j
-                cnt += 1
-    if fill:
-        # Insertion sort: rows are short and nearly sorted by cell order.
-        for a in range(base + 1, base + cnt):
-            v = pj[a]
-            b = a - 1
-            while b >= base and pj[b] > v:
-                pj[b + 1] = pj[b]
-                b -= 1
-            pj[b + 1] = v
-    return cnt
+def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj, r0, r1, counts):
+    for i in range(r0, r1):
+        fill = pj.shape[0] > 0
+        has_bonds = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
+        cx, cy, cz = _cell_of(pos[i, 0], pos[i, 1], pos[i, 2], lo, cs, dims)
+        cnt = 0
+        base = row_ptr[i] if fill else 0
+        for zz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+            for yy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                for xx in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+                    c = (zz * dims[1] + yy) * dims[0] + xx
+                    for q in range(cell_start[c], cell_start[c + 1]):
+                        j = order[q]
+                        if j > i and _is_candidate(pos, radius, i, j, margin):
+                            if fill:
+                                pj[base + cnt] = j
+                            cnt += 1
+        if has_bonds and i < old.row_ptr.shape[0] - 1:
+            # An intact bond keeps its pair in the list however far it stretches.
+            for k in range(old.row_ptr[i], old.row_ptr[i + 1]):
+                j = old.pj[k]
+                if old.bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
+                    if fill:
+                        pj[base + cnt] = j
+                    cnt += 1
+        if fill:
+            # Insertion sort: rows are short and nearly sorted by cell order.
+            for a in range(base + 1, base + cnt):
+                v = pj[a]
+                b = a - 1
+                while b >= base and pj[b] > v:
+                    pj[b + 1] = pj[b]
+                    b -= 1
+                pj[b + 1] = v
+        counts[i] = cnt
 
 
 @njit(cache=True, parallel=True)
@@ -141,63 +144,64 @@ def _merge_pairs(old, new, dropped):
     among them, so bond counts survive the pairs' departure.
     """
     n = new.row_ptr.shape[0] - 1
-    for i in prange(n):
-        _merge_pair_row(old, new, dropped, i)
+    for c in prange((n + ROWS - 1) // ROWS):
+        _merge_pair_rows_range(old, new, dropped, c * ROWS, min(n, (c + 1) * ROWS))
 
 
 @njit(cache=True)
-def _merge_pair_row(old, new, dropped, i):
-    nold_rows = old.row_ptr.shape[0] - 1
-    bonds_old = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
-    bonds_new = new.bstate.shape[0] == new.pi.shape[0] and new.pi.shape[0] > 0
-    b = new.row_ptr[i]
-    b1 = new.row_ptr[i + 1]
-    for k in range(b, b1):
-        new.pi[k] = i
-    if i >= nold_rows:
-        return
-    a = old.row_ptr[i]
-    a1 = old.row_ptr[i + 1]
-    es = 0.0
-    ed = 0.0
-    eb = 0.0
-    nbt = 0.0
-    nbs = 0.0
-    while a < a1:
-        ja = old.pj[a]
-        while b < b1 and new.pj[b] < ja:
-            b += 1
-        if b < b1 and new.pj[b] == ja:
-            new.fs[b, :] = old.fs[a, :]
-            new.fn[b] = old.fn[a]
-            new.nold[b, :] = old.nold[a, :]
-            new.cflag[b] = old.cflag[a]
-            new.force[b, :] = old.force[a, :]
-            new.arm[b, :] = old.arm[a, :]
-            new.e_slip[b] = old.e_slip[a]
-            new.e_dash[b] = old.e_dash[a]
-            if bonds_old and bonds_new:
-                new.bstate[b] = old.bstate[a]
-                new.fbn[b] = old.fbn[a]
-                new.fbs[b, :] = old.fbs[a, :]
-                new.mbt[b] = old.mbt[a]
-                new.mbb[b, :] = old.mbb[a, :]
-                new.e_bond_break[b] = old.e_bond_break[a]
-        else:
-            es += old.e_slip[a]
-            ed += old.e_dash[a]
-            if bonds_old:
-                eb += old.e_bond_break[a]
-                if old.bstate[a] == BROKEN_TENSION:
-                    nbt += 1.0
-                elif old.bstate[a] == BROKEN_SHEAR:
-                    nbs += 1.0
-        a += 1
-    dropped[i, 0] += es
-    dropped[i, 1] += ed
-    dropped[i, 2] += eb
-    dropped[i, 4] += nbt
-    dropped[i, 5] += nbs
+def _merge_pair_rows_range(old, new, dropped, r0, r1):
+    for i in range(r0, r1):
+        nold_rows = old.row_ptr.shape[0] - 1
+        bonds_old = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
+        bonds_new = new.bstate.shape[0] == new.pi.shape[0] and new.pi.shape[0] > 0
+        b = new.row_ptr[i]
+        b1 = new.row_ptr[i + 1]
+        for k in range(b, b1):
+            new.pi[k] = i
+        if i >= nold_rows:
+            continue
+        a = old.row_ptr[i]
+        a1 = old.row_ptr[i + 1]
+        es = 0.0
+        ed = 0.0
+        eb = 0.0
+        nbt = 0.0
+        nbs = 0.0
+        while a < a1:
+            ja = old.pj[a]
+            while b < b1 and new.pj[b] < ja:
+                b += 1
+            if b < b1 and new.pj[b] == ja:
+                new.fs[b, :] = old.fs[a, :]
+                new.fn[b] = old.fn[a]
+                new.nold[b, :] = old.nold[a, :]
+                new.cflag[b] = old.cflag[a]
+                new.force[b, :] = old.force[a, :]
+                new.arm[b, :] = old.arm[a, :]
+                new.e_slip[b] = old.e_slip[a]
+                new.e_dash[b] = old.e_dash[a]
+                if bonds_old and bonds_new:
+                    new.bstate[b] = old.bstate[a]
+                    new.fbn[b] = old.fbn[a]
+                    new.fbs[b, :] = old.fbs[a, :]
+                    new.mbt[b] = old.mbt[a]
+                    new.mbb[b, :] = old.mbb[a, :]
+                    new.e_bond_break[b] = old.e_bond_break[a]
+            else:
+                es += old.e_slip[a]
+                ed += old.e_dash[a]
+                if bonds_old:
+                    eb += old.e_bond_break[a]
+                    if old.bstate[a] == BROKEN_TENSION:
+                        nbt += 1.0
+                    elif old.bstate[a] == BROKEN_SHEAR:
+                        nbs += 1.0
+            a += 1
+        dropped[i, 0] += es
+        dropped[i, 1] += ed
+        dropped[i, 2] += eb
+        dropped[i, 4] += nbt
+        dropped[i, 5] += nbs
 
 
 @njit(cache=True)
@@ -309,107 +313,110 @@ def _facet_grid(Wl, reach, cs):
 def _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece):
     n = B.pos.shape[0]
     counts = np.zeros(n, np.int64)
-    for i in prange(n):
-        counts[i] = _wall_row(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, i)
+    for c in prange((n + ROWS - 1) // ROWS):
+        _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, c * ROWS,
+                  min(n, (c + 1) * ROWS), counts)
     return counts
 
 
 @njit(cache=True)
-def _wall_row(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, i):
-    fill = piece.shape[0] > 0
-    npieces = Wl.ptype.shape[0]
-    has_tri = items.shape[0] > 0
-    x = B.pos[i, 0]
-    y = B.pos[i, 1]
-    z = B.pos[i, 2]
-    r = B.radius[i]
-    cnt = 0
-    base = row_ptr[i] if fill else 0
-    for p in range(npieces):
-        if Wl.ptype[p] == TRIANGLE:
-            continue
-        _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], Wl.geom[p], Wl.pflags[p],
-                                                     x, y, z, r)
-        if ok and gap < margin:
-            if fill:
-                piece[base + cnt] = p
-            cnt += 1
-    if has_tri:
-        inside = True
-        cidx = np.empty(3, np.int64)
-        for d in range(3):
-            v = B.pos[i, d]
-            cd = int(math.floor((v - lo[d]) / cs))
-            if cd < 0 or cd >= dims[d]:
-                inside = False
-            cidx[d] = cd
-        if inside:
-            c = (cidx[2] * dims[1] + cidx[1]) * dims[0] + cidx[0]
-            for q in range(start[c], start[c + 1]):
-                p = items[q]
-                _, _, _, _, _, _, gap, _, ok = piece_contact(TRIANGLE, Wl.geom[p],
-                                                             Wl.pflags[p], x, y, z, r)
-                if ok and gap < margin:
-                    if fill:
-                        piece[base + cnt] = p
-                    cnt += 1
-    if fill:
-        for a in range(base + 1, base + cnt):
-            v = piece[a]
-            b = a - 1
-            while b >= base and piece[b] > v:
-                piece[b + 1] = piece[b]
-                b -= 1
-            piece[b + 1] = v
-    return cnt
+def _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, r0, r1, counts):
+    for i in range(r0, r1):
+        fill = piece.shape[0] > 0
+        npieces = Wl.ptype.shape[0]
+        has_tri = items.shape[0] > 0
+        x = B.pos[i, 0]
+        y = B.pos[i, 1]
+        z = B.pos[i, 2]
+        r = B.radius[i]
+        cnt = 0
+        base = row_ptr[i] if fill else 0
+        for p in range(npieces):
+            if Wl.ptype[p] == TRIANGLE:
+                continue
+            _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], Wl.geom[p], Wl.pflags[p],
+                                                         x, y, z, r)
+            if ok and gap < margin:
+                if fill:
+                    piece[base + cnt] = p
+                cnt += 1
+        if has_tri:
+            inside = True
+            cidx = np.empty(3, np.int64)
+            for d in range(3):
+                v = B.pos[i, d]
+                cd = int(math.floor((v - lo[d]) / cs))
+                if cd < 0 or cd >= dims[d]:
+                    inside = False
+                cidx[d] = cd
+            if inside:
+                c = (cidx[2] * dims[1] + cidx[1]) * dims[0] + cidx[0]
+                for q in range(start[c], start[c + 1]):
+                    p = items[q]
+                    _, _, _, _, _, _, gap, _, ok = piece_contact(TRIANGLE, Wl.geom[p],
+                                                                 Wl.pflags[p], x, y, z, r)
+                    if ok and gap < margin:
+                        if fill:
+                            piece[base + cnt] = p
+                        cnt += 1
+        if fill:
+            for a in range(base + 1, base + cnt):
+                v = piece[a]
+                b = a - 1
+                while b >= base and piece[b] > v:
+                    piece[b + 1] = piece[b]
+                    b -= 1
+                piece[b + 1] = v
+        counts[i] = cnt
 
 
 @njit(cache=True, parallel=True)
 def _merge_wall_contacts(old, new, dropped):
     n = new.row_ptr.shape[0] - 1
-    for i in prange(n):
-        _merge_wall_row(old, new, dropped, i)
+    for c in prange((n + ROWS - 1) // ROWS):
+        _merge_wall_rows_range(old, new, dropped, c * ROWS, min(n, (c + 1) * ROWS))
 
 
 @njit(cache=True)
-def _merge_wall_row(old, new, dropped, i):
-    nold_rows = old.row_ptr.shape[0] - 1
-    b = new.row_ptr[i]
-    b1 = new.row_ptr[i + 1]
-    for k in range(b, b1):
-        new.ball[k] = i
-        new.keep[k] = 0
-    if i >= nold_rows:
-        return
-    a = old.row_ptr[i]
-    a1 = old.row_ptr[i + 1]
-    es = 0.0
-    ed = 0.0
-    ew = 0.0
-    while a < a1:
-        pa = old.piece[a]
-        while b < b1 and new.piece[b] < pa:
-            b += 1
-        if b < b1 and new.piece[b] == pa:
-            new.fs[b, :] = old.fs[a, :]
-            new.fn[b] = old.fn[a]
-            new.nold[b, :] = old.nold[a, :]
-            new.cflag[b] = old.cflag[a]
-            new.force[b, :] = old.force[a, :]
-            new.arm[b] = old.arm[a]
-            new.point[b, :] = old.point[a, :]
-            new.e_slip[b] = old.e_slip[a]
-            new.e_dash[b] = old.e_dash[a]
-            new.e_work[b] = old.e_work[a]
-            new.keep[b] = old.keep[a]
-        else:
-            es += old.e_slip[a]
-            ed += old.e_dash[a]
-            ew += old.e_work[a]
-        a += 1
-    dropped[i, 0] += es
-    dropped[i, 1] += ed
-    dropped[i, 3] += ew
+def _merge_wall_rows_range(old, new, dropped, r0, r1):
+    for i in range(r0, r1):
+        nold_rows = old.row_ptr.shape[0] - 1
+        b = new.row_ptr[i]
+        b1 = new.row_ptr[i + 1]
+        for k in range(b, b1):
+            new.ball[k] = i
+            new.keep[k] = 0
+        if i >= nold_rows:
+            continue
+        a = old.row_ptr[i]
+        a1 = old.row_ptr[i + 1]
+        es = 0.0
+        ed = 0.0
+        ew = 0.0
+        while a < a1:
+            pa = old.piece[a]
+            while b < b1 and new.piece[b] < pa:
+                b += 1
+            if b < b1 and new.piece[b] == pa:
+                new.fs[b, :] = old.fs[a, :]
+                new.fn[b] = old.fn[a]
+                new.nold[b, :] = old.nold[a, :]
+                new.cflag[b] = old.cflag[a]
+                new.force[b, :] = old.force[a, :]
+                new.arm[b] = old.arm[a]
+                new.point[b, :] = old.point[a, :]
+                new.e_slip[b] = old.e_slip[a]
+                new.e_dash[b] = old.e_dash[a]
+                new.e_work[b] = old.e_work[a]
+                new.keep[b] = old.keep[a]
+            else:
+                es += old.e_slip[a]
+                ed += old.e_dash[a]
+                ew += old.e_work[a]
+            a += 1
+        dropped[i, 0] += es
+        dropped[i, 1] += ed
+        dropped[i, 3] += ew
 
 
 def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,

@@ -552,6 +552,17 @@ class Simulation:
             v = w.kp_ref[k] - w.center_ref[i]
             w.kp_build[k] = w.center[i] + np.array(quat_rotate(w.quat[i], v[0], v[1], v[2]))
 
+    def rebuild_neighbours(self) -> None:
+        """Rebuild the candidate lists now, carrying all contact history over.
+
+        The engine rebuilds by itself when the Verlet criterion fires; a forced rebuild
+        changes no contact state (verification case ``history_rebuild``).
+        """
+        if self.n_balls:
+            self._build()
+        else:
+            self._needs_build = True
+
     def critical_timestep(self) -> float:
         """Stiffness-based stable timestep (without the safety factor)."""
         if self._needs_build:
@@ -606,8 +617,10 @@ class Simulation:
             self._build()
         if self.dt == 0.0 or self.fixed_dt is not None:
             self._refresh_dt()
-        if self.ledger.reference is None:
-            self.ledger.reference = self._energy_total()
+        # The energy reference is taken after the first cycle: before it, the contact
+        # forces of initial overlaps are not evaluated yet and their strain energy
+        # would be missing from the reference (a spurious gain in ``balance``).
+        first = self.ledger.reference is None and steps > 0
         while self.step < target:
             stop = target
             for cb in self.callbacks:
@@ -620,9 +633,13 @@ class Simulation:
                     self._build()
                 done, status = run_cycles(self.balls, self.pairs, self.wall_contacts, self.walls,
                                           self.props, self.gravity, self.dt, self.skin,
-                                          stop - self.step, self._chunk, self._wall_disp)
+                                          1 if first else stop - self.step, self._chunk,
+                                          self._wall_disp)
                 self.step += done
                 self.time += done * self.dt
+                if first:
+                    self.ledger.reference = self._energy_total()
+                    first = False
                 if status == 1:
                     self._needs_build = True
                 elif status == 2:

@@ -127,6 +127,12 @@ class RingShearConfig:
         cloud of packing fraction ``generation_packing`` and deposited under
         gravity with friction ``deposit_friction``; equilibrium when the mean
         unbalanced-force ratio (physics.md 5) is below ``equilibrium_ratio``.
+        The fall is a dynamic stage: it runs with normal viscous dashpots of
+        critical-damping ratio ``deposit_damping_ratio`` and no local damping
+        (local damping would hold every falling particle at 0.3 g and makes the
+        settling of the loose cloud about ten times slower); once at rest the
+        test damping (local 0.7, viscous 0; paper 4.1.3) is assigned and the
+        specimen is cycled again to the same ratio.
 
     Compression (4.1.4)
         Servo gain ``servo_gain`` (alpha_s of physics.md 6).  The platen "no
@@ -169,6 +175,7 @@ class RingShearConfig:
     side_friction: float = 0.0
     # specimen
     deposit_friction: float = 0.05
+    deposit_damping_ratio: float = 0.5
     generation_packing: float = 0.30
     equilibrium_ratio: float = 1e-3
     local_damping: float = 0.7
@@ -232,7 +239,8 @@ class RingShearConfig:
                               f"{sorted(_TRIANGULAR_FILL)}")
         if not 0 < self.ridge_width_fraction <= 1:
             raise ConfigError(f"ridge_width_fraction = {self.ridge_width_fraction} must be in (0, 1]")
-        for name in ("platen_friction", "side_friction", "deposit_friction"):
+        for name in ("platen_friction", "side_friction", "deposit_friction",
+                     "deposit_damping_ratio"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} = {v} must be >= 0")
@@ -304,7 +312,8 @@ class RingShearConfig:
         keys = ("n_particles", "diameter", "bulk_density", "particle_density", "seed", "r_inner",
                 "r_outer", "n_ridges", "ridge_height", "ridge_width_fraction", "ridge_profile",
                 "ridge_radial_bands", "platen_friction", "side_friction", "deposit_friction",
-                "generation_packing", "equilibrium_ratio", "local_damping", "density_scale", "k")
+                "deposit_damping_ratio", "generation_packing", "equilibrium_ratio", "local_damping",
+                "density_scale", "k")
         d = {k: getattr(self, k) for k in keys}
         d["procedure"] = SPECIMEN_PROCEDURE
         return d
@@ -517,6 +526,11 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
                   (2 * cfg.r_outer, 2 * cfg.r_outer, z1 + 0.05))
     say(f"depositing {cfg.n_particles} particles (d = {cfg.diameter * 1e3:g} mm, "
         f"mu = {cfg.deposit_friction})")
+    beta = cfg.deposit_damping_ratio
+    if beta > 0:
+        sim.update_material(RESIDUE, local_damping=0.0)
+        for wall_mat in (RESIDUE, PLATEN, SIDE):
+            sim.set_pair_properties(RESIDUE, wall_mat, normal_damping_ratio=beta)
     ok = sim.solve(cfg.equilibrium_ratio, "mean", check_every=500, max_steps=3_000_000)
     if not ok:
         raise SimulationError("specimen deposition did not reach the equilibrium ratio "
@@ -524,9 +538,14 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
     steps_deposit = sim.step
     packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
     density = cfg.particle_density or packing["particle_density"]
+    # Test damping (paper 4.1.3): local 0.7, viscous 0; and the final density.
+    changes = {"local_damping": cfg.local_damping}
     if density != rho0:
-        sim.update_material(RESIDUE, density=density)
-        sim.solve(cfg.equilibrium_ratio, "mean", check_every=200, max_steps=1_000_000)
+        changes["density"] = density
+    sim.update_material(RESIDUE, **changes)
+    for wall_mat in (RESIDUE, PLATEN, SIDE):
+        sim.set_pair_properties(RESIDUE, wall_mat, normal_damping_ratio=0.0)
+    sim.solve(cfg.equilibrium_ratio, "mean", check_every=200, max_steps=1_000_000)
     packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
     ztop = float((sim.balls.pos[:, 2] + sim.balls.radius).max())
     add_top_platen(sim, cfg, ztop + cfg.ridge_height + 0.1 * cfg.diameter)
@@ -554,3 +573,245 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
         f"{density:.1f} kg/m^3 ({time.perf_counter() - t0:.0f} s)")
     del walls
     return path, info
+
+
+# ============================================================================ one pressure
+class _Sampler:
+    """Accumulates platen loads every ``sample_every`` steps (window means for the records)."""
+
+    def __init__(self, cfg: RingShearConfig, walls: dict, shear_dir: np.ndarray):
+        self.cfg = cfg
+        self.walls = walls
+        self.shear_dir = shear_dir
+        self.reset()
+
+    def reset(self) -> None:
+        self.n = 0
+        self.tau = 0.0
+        self.tau_bottom = 0.0
+        self.sigma = 0.0
+        self.sigma_bottom = 0.0
+
+    def __call__(self, sim: Simulation) -> None:
+        cfg = self.cfg
+        top, bottom = self.walls["top"], self.walls["bottom"]
+        # Torque of the particles on the platens about the ring axis (walls' centres lie on it).
+        t_top = float(np.dot(top.torque(), self.shear_dir))
+        t_bot = -float(np.dot(bottom.torque(), self.shear_dir))
+        self.tau += cfg.torque_factor * t_top
+        self.tau_bottom += cfg.torque_factor * t_bot
+        self.sigma += float(top.force[2]) / cfg.area
+        self.sigma_bottom += -float(bottom.force[2]) / cfg.area
+        self.n += 1
+
+    def means(self) -> dict:
+        n = max(self.n, 1)
+        return {"shear_stress_pa": self.tau / n, "normal_stress_pa": self.sigma / n,
+                "shear_stress_bottom_pa": self.tau_bottom / n,
+                "normal_stress_bottom_pa": self.sigma_bottom / n}
+
+
+def _specimen_height(cfg: RingShearConfig, walls: dict) -> float:
+    """Volume-equivalent specimen height between the platens (ridges subtracted)."""
+    gap = float(walls["top"].center[2] - walls["bottom"].center[2])
+    return gap - 2.0 * cfg.ridge_height * cfg.ridge_fill
+
+
+def _inertial_density(sim: Simulation) -> float:
+    b = sim.balls
+    m_inertial = float((1.0 / b.inv_mass).sum())
+    volume = float((4.0 / 3.0 * math.pi * b.radius ** 3).sum())
+    return m_inertial / volume
+
+
+def _walls(sim: Simulation) -> dict:
+    return {name: sim.wall(name) for name in ("bottom", "inner", "outer", "top")}
+
+
+def compress(sim: Simulation, cfg: RingShearConfig, stress: float,
+             progress: Callable[[str, float], None] | None = None) -> dict:
+    """Servo the top platen to ``stress`` and hold it until the platen no longer moves.
+
+    Criterion (checked every ``settle_window`` steps): the platen moved less than
+    ``settle_tolerance`` particle diameters over the window, the window-mean
+    stress is within ``stress_tolerance`` of the target and the mean
+    unbalanced-force ratio is below ``equilibrium_ratio``.
+    The servo's speed limit follows physics.md 6:
+    ``v_max = I_target (H/d) sqrt(p/rho')`` so that compression, too, is quasi-static.
+    """
+    walls = _walls(sim)
+    rho = _inertial_density(sim)
+    h = _specimen_height(cfg, walls)
+    vmax = cfg.inertial_number_target * (h / cfg.diameter) * math.sqrt(stress / rho)
+    servo = sim.servo(walls["top"], stress, cfg.area, (0.0, 0.0, -1.0), gain=cfg.servo_gain,
+                      max_speed=vmax)
+    sampler = _Sampler(cfg, walls, np.array([0.0, 0.0, -1.0]))
+    cb = sim.every(cfg.sample_every, sampler, name="rst-compress")
+    step0 = sim.step
+    z_prev = float(walls["top"].center[2])
+    settled = False
+    windows = 0
+    try:
+        while sim.step - step0 < cfg.max_compress_steps:
+            sampler.reset()
+            sim.run(cfg.settle_window)
+            windows += 1
+            z = float(walls["top"].center[2])
+            sig = sampler.means()["normal_stress_pa"]
+            moved = abs(z - z_prev) / cfg.diameter
+            z_prev = z
+            if progress is not None:
+                progress("compress", min(1.0, sig / stress))
+            if (moved < cfg.settle_tolerance and abs(sig / stress - 1.0) < cfg.stress_tolerance
+                    and sim.unbalanced_ratio("mean") < cfg.equilibrium_ratio):
+                settled = True
+                break
+    finally:
+        sim.remove_callback(cb)
+    if not settled:
+        warnings.warn(f"ring shear: the top platen did not settle at {stress:g} Pa within "
+                      f"{cfg.max_compress_steps} steps; shearing anyway", RuntimeWarning,
+                      stacklevel=2)
+    return {"compress_steps": sim.step - step0, "compress_settled": settled,
+            "servo_max_speed": vmax, "height_after_compression_m": _specimen_height(cfg, walls),
+            "normal_stress_after_compression_pa": servo.stress}
+
+
+def _ball_angles(sim: Simulation) -> np.ndarray:
+    p = sim.balls.pos
+    return np.arctan2(p[:, 1], p[:, 0])
+
+
+def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
+          progress: Callable[[str, float], None] | None = None,
+          snapshot_dir: Path | None = None) -> dict:
+    """Rotate the bottom platen and cylinders; record the stress-displacement curve.
+
+    Returns a dict with ``records`` (list of row dicts), the angular velocity,
+    the maximum inertial number, and the angular-displacement profile of the
+    particles over the residual window (``profile``) with the layer slips.
+    """
+    walls = _walls(sim)
+    rho = _inertial_density(sim)
+    h0 = _specimen_height(cfg, walls)
+    if cfg.shear_speed is not None:
+        omega = cfg.shear_speed / cfg.r_mean
+    else:
+        omega = shear_rate_for(cfg, stress, h0, rho)
+    i_planned = inertial_number(omega, cfg, stress, h0, rho)
+    notes = []
+    if i_planned > cfg.inertial_number_limit:
+        msg = (f"ring shear at {stress:g} Pa: shear speed {omega * cfg.r_mean:.3g} m/s gives an "
+               f"inertial number {i_planned:.2g} > {cfg.inertial_number_limit:g}; the test is "
+               "not quasi-static (physics.md 4.5)")
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        notes.append(msg)
+    # Clockwise seen from above (paper 4.1.4): spin along -z.
+    shear_dir = np.array([0.0, 0.0, -1.0])
+    for name in ("bottom", "inner", "outer"):
+        walls[name].spin = omega * shear_dir
+    walls["top"].spin = (0.0, 0.0, 0.0)
+    sampler = _Sampler(cfg, walls, shear_dir)
+    cb = sim.every(cfg.sample_every, sampler, name="rst-shear")
+    z_bottom = float(walls["bottom"].center[2])
+    t0 = sim.time
+    step0 = sim.step
+    records: list[dict] = []
+    next_rec = cfg.record_interval
+    # Cumulative angular displacement of every particle (for the velocity profile),
+    # accumulated between records so that no increment exceeds pi.
+    theta_prev = _ball_angles(sim)
+    dtheta = np.zeros(sim.n_balls)
+    profile_start = None
+    i_max = 0.0
+    writer = None
+    snap_every = cfg.shear_displacement / cfg.snapshots if cfg.snapshots and snapshot_dir else None
+    next_snap = 0.0
+    if snap_every:
+        from agridem.io.vtk import VTKWriter
+
+        writer = VTKWriter(snapshot_dir, prefix="rst")
+    sampler.reset()
+
+    def snapshot() -> None:
+        b = sim.balls
+        writer.write_particles(sim.step, sim.time, b.pos, b.radius,
+                               {"velocity": b.vel, "angular_displacement": dtheta})
+        writer.write_walls(sim.step, sim.time, [w.surface_mesh() for w in walls.values()])
+
+    try:
+        while True:
+            disp = omega * (sim.time - t0) * cfg.r_mean
+            if writer is not None and disp >= next_snap - 1e-12:
+                snapshot()
+                next_snap += snap_every
+            if disp >= next_rec - 1e-9 * cfg.record_interval or disp >= cfg.shear_displacement:
+                th = _ball_angles(sim)
+                dtheta += np.angle(np.exp(1j * (th - theta_prev)))
+                theta_prev = th
+                if profile_start is None and disp >= cfg.residual_window[0] - 1e-12:
+                    profile_start = (dtheta.copy(), sim.time, disp)
+                row = {"displacement_m": disp, **sampler.means()}
+                h = _specimen_height(cfg, walls)
+                row["platen_height_m"] = float(walls["top"].center[2]) - z_bottom
+                row["specimen_height_m"] = h
+                row["unbalanced_ratio"] = sim.unbalanced_ratio("mean")
+                row["coordination_number"] = sim.coordination_number()
+                row["inertial_number"] = inertial_number(omega, cfg, row["normal_stress_pa"], h, rho)
+                row["time_s"] = sim.time - t0
+                row["step"] = sim.step - step0
+                records.append(row)
+                i_max = max(i_max, row["inertial_number"])
+                sampler.reset()
+                next_rec += cfg.record_interval
+                if progress is not None:
+                    progress("shear", disp)
+            if disp >= cfg.shear_displacement * (1 - 1e-9):
+                break
+            target = min(next_rec, cfg.shear_displacement)
+            if writer is not None:
+                target = min(target, next_snap)
+            n = int(math.ceil((target - disp) / (omega * cfg.r_mean * sim.dt))) if sim.dt > 0 else 1
+            sim.run(max(1, min(n, 20_000)))
+    finally:
+        sim.remove_callback(cb)
+    if writer is not None:
+        snapshot()
+    profile, slip = _rotation_profile(sim, cfg, walls, omega, dtheta, profile_start)
+    return {"records": records, "omega_rad_s": omega, "shear_speed_m_s": omega * cfg.r_mean,
+            "inertial_number_planned": i_planned, "inertial_number_max": i_max,
+            "shear_steps": sim.step - step0, "profile": profile, **slip, "notes": notes}
+
+
+def _rotation_profile(sim, cfg, walls, omega, dtheta, start) -> tuple[dict, dict]:
+    """Particle rotation about the axis over the residual window, as a fraction of the
+    bottom platen's, binned by height; and the slip of the layers next to the platens.
+
+    ``1`` = moves with the bottom platen, ``0`` = stays with the top platen.  The
+    layer next to a platen is the particles whose centre lies within one
+    diameter beyond the ridge crests (those in the troughs included).
+    """
+    if start is None:
+        return {}, {}
+    d0, t_start, _ = start
+    turn = omega * (sim.time - t_start)
+    if turn <= 0:
+        return {}, {}
+    frac = (dtheta - d0) / turn
+    z = sim.balls.pos[:, 2]
+    zb = float(walls["bottom"].center[2])
+    zt = float(walls["top"].center[2])
+    hr = cfg.ridge_height if cfg.n_ridges else 0.0
+    bottom_layer = z < zb + hr + cfg.diameter
+    top_layer = z > zt - hr - cfg.diameter
+    nbins = max(3, int(round((zt - zb) / cfg.diameter)))
+    edges = np.linspace(zb, zt, nbins + 1)
+    idx = np.clip(np.searchsorted(edges, z) - 1, 0, nbins - 1)
+    mean = np.array([frac[idx == k].mean() if np.any(idx == k) else np.nan for k in range(nbins)])
+    count = np.bincount(idx, minlength=nbins)
+    profile = {"height_m": (0.5 * (edges[:-1] + edges[1:]) - zb).tolist(),
+               "rotation_fraction": mean.tolist(), "n_particles": count.tolist()}
+    b_rot = float(frac[bottom_layer].mean()) if bottom_layer.any() else float("nan")
+    t_rot = float(frac[top_layer].mean()) if top_layer.any() else float("nan")
+    return profile, {"bottom_layer_rotation": b_rot, "top_layer_rotation": t_rot,
+                     "bottom_slip": 1.0 - b_rot, "top_slip": t_rot}

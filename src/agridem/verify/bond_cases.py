@@ -160,9 +160,10 @@ def case_axial_stiffness() -> list[CaseResult]:
     sim = bonded_pair(m)
     k_tot = kn + m.pb_kn * area
     target = 10.0 * m.pb_ten * area * k_tot / (m.pb_kn * area)
-    steps = int(target / k_tot / (SPEED * DT))
-    tr = _drive(sim, steps, _Trace(), vel=[[0, 0, 0], [-SPEED, 0, 0]])
-    u = np.arange(len(tr.force)) * SPEED * DT
+    # Ten times faster: no failure load to resolve here.
+    steps = int(target / k_tot / (10.0 * SPEED * DT))
+    tr = _drive(sim, steps, _Trace(), vel=[[0, 0, 0], [-10.0 * SPEED, 0, 0]])
+    u = np.arange(len(tr.force)) * 10.0 * SPEED * DT
     fx = np.array(tr.force)[:, 0]
     k = _slope(u, fx)
     intact = tr.final_mode() == "intact"
@@ -242,7 +243,10 @@ def case_shear_failure_under_compression() -> list[CaseResult]:
     # Keep sliding after the failure: the linear part alone, at the Coulomb limit. The
     # normal turns slightly as ball 1 slides, so split the force along the current normal.
     _drive(sim, steps // 2, _Trace(), vel=[[0, 0, 0], [0, SPEED, 0]], stop_on_break=False)
-    normal = sim.balls.pos[1] - sim.balls.pos[0]
+    # Geometry at which the last force was evaluated (before that step's drift).
+    x = sim.balls.pos - DT * sim.balls.vel
+    normal = x[1] - x[0]
+    overlap = 2.0 * R - float(np.linalg.norm(normal))
     normal /= np.linalg.norm(normal)
     force = sim.balls.force[1]
     f_n = float(force @ normal)  # compression pushes ball 1 along +n
@@ -253,8 +257,9 @@ def case_shear_failure_under_compression() -> list[CaseResult]:
                 f"bond shear force at failure vs (c + kbn*delta*tan(phi_b))*Ab, phi_b = 30 deg, "
                 f"axial bond stress {s:.4g} Pa (mode {mode})", mode == "shear"),
         _result("pbond_post_failure_friction", m.mu * f_n, f_t, 1e-6,
-                f"tangential force after the bond broke, still sliding, vs mu*Fn (Fn = {f_n:.5g} N "
-                f"against kn*delta = {m.kn * delta:.5g} N)", _rel(f_n, m.kn * delta) < 1e-3),
+                f"tangential force after the bond broke, still sliding, vs mu*Fn; Fn = {f_n:.5g} N "
+                f"must equal kn*overlap = {m.kn * overlap:.5g} N (linear part only)",
+                _rel(f_n, m.kn * overlap) < 1e-6),
     ]
 
 
@@ -362,7 +367,7 @@ def case_objectivity() -> list[CaseResult]:
     normal /= np.linalg.norm(normal)
     turned = abs(normal[1]) > 0.999
     names = ("Fbn", "Fbs", "Mbt", "Mbb")
-    return [_result(f"pbond_objectivity_{nm}", float(b0), float(a0), 1e-3,
+    return [_result(f"pbond_objectivity_{nm}", float(b0), float(a0), 1e-6,
                     f"bond {nm} before vs after a rigid 90 degree rotation of the pair "
                     f"(normal turned from x to {normal.round(4).tolist()})", turned)
             for nm, b0, a0 in zip(names, before, after)]
@@ -372,13 +377,15 @@ def case_objectivity() -> list[CaseResult]:
 def case_energy_conservation() -> list[CaseResult]:
     """A free bonded pair vibrating in all modes without breakage conserves energy.
 
-    No damping, no gravity. Initial relative velocity chosen so that the peak bond stress
-    stays near a third of the strengths, with the linear part switching on and off as the
-    pair vibrates through contact. The energy of physics.md 10(f) (kinetic + linear strain
-    + bond strain + slip) must show no drift, only a fluctuation shrinking like ``dt^2``:
-    run at ``omega dt = 0.04`` (``omega`` the axial frequency) and at half that step.
+    No damping, no gravity, and ``mu = 0`` as physics.md 10(f) asks (with friction the
+    linear part slips while the pair vibrates through contact, and the slip ledger's
+    trapezoidal estimate adds a first-order term). Initial relative velocity chosen so that
+    the peak bond stress stays near a third of the strengths, with the linear part switching
+    on and off. The energy (kinetic + linear strain + bond strain) must show no drift, only
+    a fluctuation shrinking like ``dt^2``: run at ``omega dt = 0.02`` (``omega`` the axial
+    frequency) and at half that step.
     """
-    m = soil()
+    m = soil(mu=0.0)
     _, area, _, _ = _section(m)
     mass = 4.0 / 3.0 * math.pi * R ** 3 * m.density
     omega = math.sqrt(m.pb_kn * area / (0.5 * mass))
@@ -402,16 +409,16 @@ def case_energy_conservation() -> list[CaseResult]:
             worst = max(worst, abs(sim.energy()["balance"]) / scale)
         return worst, sim.bond_counts()["intact"] == 1
 
-    dt = 0.04 / omega
+    dt = 0.02 / omega
     worst, intact = worst_error(dt)
     worst2, intact2 = worst_error(0.5 * dt)
     ratio = worst / worst2 if worst2 > 0 else math.inf
     return [CaseResult("pbond_energy_conservation", 0.0, worst, 1e-3,
-                       bool(worst <= 1e-3 and intact and intact2 and ratio > 2.5),
+                       bool(worst <= 1e-3 and intact and intact2 and ratio > 3.0),
                        f"max |E - E0| / E0 over 20 axial periods at dt = {dt:.3g} s "
-                       f"(omega dt = 0.04); kinetic + strain incl. bond + slip; absolute "
+                       f"(omega dt = 0.02); kinetic + strain incl. bond; absolute "
                        f"tolerance on the relative error; at dt/2: {worst2:.3g} (ratio "
-                       f"{ratio:.2f}, dt^2 scaling gives 4, > 2.5 required); bond intact: "
+                       f"{ratio:.2f}, dt^2 scaling gives 4, > 3 required); bond intact: "
                        f"{intact and intact2}")]
 
 
@@ -432,7 +439,7 @@ def case_hanging_chain() -> list[CaseResult]:
     sim.add_balls(np.column_stack([np.zeros(n), np.zeros(n), z]), r, m.name)
     sim.fix([0])
     bonds = sim.bond()
-    sim.solve(ratio=1e-7, check_every=200, max_steps=200_000)
+    sim.solve(ratio=1e-5, check_every=200, max_steps=200_000)
     span = sim.balls.pos[0, 2] - sim.balls.pos[-1, 2]
     elong = span - 2.0 * r * (n - 1)
     mass = float(sim.balls.mass[1])

@@ -1,0 +1,129 @@
+"""Generic specimen preparation steps shared by the virtual laboratory tests.
+
+Each helper is one step of the usual PFC recipe and works on any
+:class:`~agridem.engine.simulation.Simulation`, whatever the container:
+
+* :func:`deposit` - random non-overlapping balls in a region, then cycled under
+  the simulation's gravity until the deposit is at rest (paper 4.1.2, 4.2.2);
+* :func:`temporary_material` - change a material for a stage and restore it,
+  e.g. the low friction of the dense-packing trick (paper 4.1.2, "considerably
+  low friction was assigned at first to ensure good packing");
+* :func:`servo_compact` - drive a platen with the classic servo to a target
+  stress and hold it until the stress is reached and the assembly is at rest;
+* :func:`cycle_to_rest` - cycle until the unbalanced-force ratio is below a target.
+
+They raise :class:`~agridem.errors.SimulationError` with the reached state when a
+stage does not converge within its step budget, rather than silently carrying on
+with an unsettled specimen.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+from agridem.engine.generate import random_positions
+from agridem.engine.simulation import Servo, Simulation
+from agridem.engine.walls import Wall
+from agridem.errors import SimulationError
+
+__all__ = ["ServoResult", "cycle_to_rest", "deposit", "servo_compact", "temporary_material"]
+
+Log = Callable[[str], None]
+
+
+def cycle_to_rest(sim: Simulation, ratio: float = 1e-3, kind: str = "mean",
+                  check_every: int = 200, max_steps: int = 500_000, what: str = "cycling",
+                  min_steps: int = 0) -> int:
+    """Cycle until ``sim.unbalanced_ratio(kind) < ratio``; returns the steps taken.
+
+    ``min_steps`` are run first (a ratio can be small for a moment while things still
+    move, e.g. right after a wall stops).
+    """
+    start = sim.step
+    if min_steps > 0:
+        sim.run(min_steps)
+    if not sim.solve(ratio, kind, check_every=check_every, max_steps=max_steps):
+        raise SimulationError(
+            f"{what}: the {kind} unbalanced-force ratio is {sim.unbalanced_ratio(kind):.3g} "
+            f"after {max_steps} steps, target {ratio:g}; raise the step budget or check the "
+            "set-up (walls, damping, stiffness)")
+    return sim.step - start
+
+
+def deposit(sim: Simulation, region, radius, material: str, count: int | None = None,
+            packing_fraction: float | None = None, *, ratio: float = 1e-3,
+            check_every: int = 500, max_steps: int = 2_000_000) -> np.ndarray:
+    """Insert random balls in ``region`` and let them settle under gravity.
+
+    ``radius`` is a value or a ``(r_min, r_max)`` range; give ``count`` or the
+    insertion ``packing_fraction`` (below 0.38: random insertion jams above). The
+    balls avoid those already present. Cycles until the mean unbalanced-force ratio is
+    below ``ratio`` (the paper's 1e-3). Returns the new ball ids.
+    """
+    if not np.any(sim.gravity):
+        raise SimulationError("deposit needs gravity; set Simulation(gravity=...) or place "
+                              "the balls and compact them with servo_compact")
+    b = sim.balls
+    pos, rad = random_positions(sim.rng, region, radius, count, packing_fraction,
+                                b.pos if sim.n_balls else None,
+                                b.radius if sim.n_balls else None)
+    ids = sim.add_balls(pos, rad, material)
+    cycle_to_rest(sim, ratio, "mean", check_every, max_steps, what="deposition")
+    return ids
+
+
+@contextmanager
+def temporary_material(sim: Simulation, name: str, **changes) -> Iterator[None]:
+    """Apply ``changes`` to material ``name`` inside the block, restore them after it."""
+    m = sim.materials[sim.material_index(name)]
+    old = {k: getattr(m, k) for k in changes}
+    sim.update_material(name, **changes)
+    try:
+        yield
+    finally:
+        sim.update_material(name, **old)
+
+
+@dataclass
+class ServoResult:
+    """State at the end of :func:`servo_compact`."""
+
+    servo: Servo
+    stress: float  # Pa, measured (compression positive)
+    steps: int
+    ratio: float
+
+
+def servo_compact(sim: Simulation, wall: str | Wall, stress: float, area: float, normal, *,
+                  tolerance: float = 0.02, ratio: float = 1e-3, gain: float = 0.5,
+                  max_speed: float = 0.1, check_every: int = 200,
+                  max_steps: int = 1_000_000, keep_servo: bool = True,
+                  average_over: int = 1) -> ServoResult:
+    """Servo ``wall`` to the compressive ``stress`` until stress and assembly are steady.
+
+    Converged when the measured stress (averaged over ``average_over`` checks, which
+    smooths the servo's small oscillation) is within ``tolerance`` of the target and the
+    mean unbalanced-force ratio is below ``ratio``. ``normal`` points from the wall into
+    the specimen. With ``keep_servo=False`` the servo is switched off (wall stopped)
+    before returning.
+    """
+    servo = sim.servo(wall, stress, area, normal, gain=gain, max_speed=max_speed)
+    start = sim.step
+    recent: list[float] = []
+    while sim.step - start < max_steps:
+        sim.run(check_every)
+        recent = (recent + [servo.stress])[-max(average_over, 1):]
+        s = float(np.mean(recent))
+        if abs(s - stress) <= tolerance * abs(stress) and sim.unbalanced_ratio("mean") < ratio:
+            break
+    else:
+        raise SimulationError(
+            f"servo on wall '{servo.wall.name}': stress {servo.stress:.4g} Pa (target "
+            f"{stress:.4g} Pa), unbalanced ratio {sim.unbalanced_ratio('mean'):.3g} after "
+            f"{max_steps} steps; raise max_speed or the step budget")
+    if not keep_servo:
+        servo.disable()
+    return ServoResult(servo, servo.stress, sim.step - start, sim.unbalanced_ratio("mean"))
