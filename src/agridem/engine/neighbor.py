@@ -86,22 +86,28 @@ def _is_candidate(pos, radius, i, j, margin):
 
 
 @njit(cache=True, parallel=True)
-def _pair_rows(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj):
+def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old, row_ptr,
+               pj):
     """Count (``pj`` empty) or fill (``row_ptr`` given) the candidate rows."""
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     for c in prange((n + ROWS - 1) // ROWS):
-        _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj,
-                  c * ROWS, min(n, (c + 1) * ROWS), counts)
+        _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
+                         row_ptr, pj, c * ROWS, min(n, (c + 1) * ROWS), counts)
     return counts
 
 
 @njit(cache=True)
-def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, pj, r0, r1, counts):
+def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
+                     row_ptr, pj, r0, r1, counts):
     for i in range(r0, r1):
         fill = pj.shape[0] > 0
         has_bonds = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
-        cx, cy, cz = _cell_of(pos[i, 0], pos[i, 1], pos[i, 2], lo, cs, dims)
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        ri = radius[i]
+        cx, cy, cz = _cell_of(xi, yi, zi, lo, cs, dims)
         cnt = 0
         base = row_ptr[i] if fill else 0
         for zz in range(max(cz - 1, 0), min(cz + 2, dims[2])):
@@ -110,7 +116,14 @@ def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin, old, 
                     c = (zz * dims[1] + yy) * dims[0] + xx
                     for q in range(cell_start[c], cell_start[c + 1]):
                         j = order[q]
-                        if j > i and _is_candidate(pos, radius, i, j, margin):
+                        if j <= i:
+                            continue
+                        # Cell-ordered copies: the inner loop reads memory in sequence.
+                        ex = spos[q, 0] - xi
+                        ey = spos[q, 1] - yi
+                        ez = spos[q, 2] - zi
+                        reach = ri + srad[q] + margin
+                        if ex * ex + ey * ey + ez * ez < reach * reach:
                             if fill:
                                 pj[base + cnt] = j
                             cnt += 1
@@ -172,20 +185,20 @@ def _merge_pair_rows_range(old, new, dropped, r0, r1):
             while b < b1 and new.pj[b] < ja:
                 b += 1
             if b < b1 and new.pj[b] == ja:
-                new.fs[b, :] = old.fs[a, :]
+                _copy_row(new.fs, b, old.fs, a)
                 new.fn[b] = old.fn[a]
-                new.nold[b, :] = old.nold[a, :]
+                _copy_row(new.nold, b, old.nold, a)
                 new.cflag[b] = old.cflag[a]
-                new.force[b, :] = old.force[a, :]
-                new.arm[b, :] = old.arm[a, :]
+                _copy_row(new.force, b, old.force, a)
+                _copy_row(new.arm, b, old.arm, a)
                 new.e_slip[b] = old.e_slip[a]
                 new.e_dash[b] = old.e_dash[a]
                 if bonds_old and bonds_new:
                     new.bstate[b] = old.bstate[a]
                     new.fbn[b] = old.fbn[a]
-                    new.fbs[b, :] = old.fbs[a, :]
+                    _copy_row(new.fbs, b, old.fbs, a)
                     new.mbt[b] = old.mbt[a]
-                    new.mbb[b, :] = old.mbb[a, :]
+                    _copy_row(new.mbb, b, old.mbb, a)
                     new.e_bond_break[b] = old.e_bond_break[a]
             else:
                 es += old.e_slip[a]
@@ -202,6 +215,13 @@ def _merge_pair_rows_range(old, new, dropped, r0, r1):
         dropped[i, 2] += eb
         dropped[i, 4] += nbt
         dropped[i, 5] += nbs
+
+
+@njit(cache=True, inline="always")
+def _copy_row(dst, b, src, a):
+    """dst[b, :] = src[a, :] without building slice views (they are slow in numba)."""
+    for d in range(dst.shape[1]):
+        dst[b, d] = src[a, d]
 
 
 @njit(cache=True)
@@ -241,14 +261,17 @@ def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs
         cs *= 2.0
         lo, dims = _grid(B.pos, cs)
     cell_start, order = bin_balls(B.pos, lo, cs, dims)
+    spos = B.pos[order]
+    srad = B.radius[order]
     row_ptr = np.zeros(n + 1, np.int64)
-    counts = _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin, old, row_ptr,
-                        np.zeros(0, np.int32))
+    counts = _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
+                        row_ptr, np.zeros(0, np.int32))
     row_ptr[1:] = np.cumsum(counts)
     m = int(row_ptr[-1])
     new = empty_pairs(n, m, bonds)
     new.row_ptr[:] = row_ptr
-    _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin, old, row_ptr, new.pj)
+    _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old, row_ptr,
+               new.pj)
     _merge_pairs(old, new, dropped)
     col_ptr, col_idx = _reverse_index(new.pj, n)
     new = new._replace(col_ptr=col_ptr, col_idx=col_idx)
@@ -398,13 +421,13 @@ def _merge_wall_rows_range(old, new, dropped, r0, r1):
             while b < b1 and new.piece[b] < pa:
                 b += 1
             if b < b1 and new.piece[b] == pa:
-                new.fs[b, :] = old.fs[a, :]
+                _copy_row(new.fs, b, old.fs, a)
                 new.fn[b] = old.fn[a]
-                new.nold[b, :] = old.nold[a, :]
+                _copy_row(new.nold, b, old.nold, a)
                 new.cflag[b] = old.cflag[a]
-                new.force[b, :] = old.force[a, :]
+                _copy_row(new.force, b, old.force, a)
                 new.arm[b] = old.arm[a]
-                new.point[b, :] = old.point[a, :]
+                _copy_row(new.point, b, old.point, a)
                 new.e_slip[b] = old.e_slip[a]
                 new.e_dash[b] = old.e_dash[a]
                 new.e_work[b] = old.e_work[a]
