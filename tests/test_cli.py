@@ -3,6 +3,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from typer.testing import CliRunner
 
 from agridem import __version__
@@ -28,9 +30,12 @@ def test_bench_b1_json(tmp_path):
         assert key in data
     assert data["threads"] == 1
     assert data["particle_steps_per_s"] > 0
-    # 400 balls on a lattice starting 2.2 mm apart: after 300 steps (3 ms) of free fall no
-    # ball has travelled 0.2 mm, so nothing touches yet, and the top is still near 9 layers.
-    assert 0.018 < data["bed_height_m"] < 0.03
+    # 400 balls, 4 x 4 columns, 25 layers 2.2 mm apart: in 300 steps (3 ms) of free fall
+    # the top ball drops g t^2 / 2 = 44 um, and nothing has touched yet.
+    top0 = 1e-3 + 0.1e-3 + 24 * 2.2e-3 + 1e-3
+    # Leapfrog from rest: after n steps the drop is g dt^2 n (n + 1) / 2.
+    assert data["bed_height_m"] == pytest.approx(top0 - 9.81 * 1e-10 * 300 * 301 / 2, abs=1e-9)
+    assert data["pp_contacts"] == 0
 
 
 def test_bad_option_names_field_value_and_range():

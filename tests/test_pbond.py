@@ -184,6 +184,13 @@ def test_bond_lines_to_paraview(tmp_path):
     mesh = meshio.read(path)
     assert mesh.cells_dict["line"].tolist() == [[0, 1]]
     assert mesh.cell_data["bond_normal_force"][0][0] == pytest.approx(fbn[0])
+    # The simulation's ParaView writer puts the same lines in its "bonds" series.
+    from agridem.io.paraview import ParaViewOutput
+
+    ParaViewOutput(sim, tmp_path / "pv").write()
+    frames = sorted((tmp_path / "pv").glob("*_bonds_*.vtu"))
+    assert len(frames) == 1
+    assert meshio.read(frames[0]).cells_dict["line"].tolist() == [[0, 1]]
     sim.balls.vel[1] = [0.05, 0, 0]
     sim.run(100)
     assert sim.bond_lines()[1].shape == (0, 2)

@@ -174,48 +174,82 @@ def _shares_vertices(Wl, p_a, p_b, feature_a):
     return hit == 2
 
 
+@njit(cache=True, inline="always")
+def _same_point(WC, a, b, radius):
+    d = (abs(WC.q[a, 0] - WC.q[b, 0]) + abs(WC.q[a, 1] - WC.q[b, 1])
+         + abs(WC.q[a, 2] - WC.q[b, 2]))
+    scale = abs(WC.q[a, 0]) + abs(WC.q[a, 1]) + abs(WC.q[a, 2])
+    return d <= 1e-12 * radius + 1e-15 * scale
+
+
 @njit(cache=True)
 def _resolve_facets(WC, Wl, props, mat, b0, b1, radius):
     """One contact per closest point of a mesh wall (physics.md 1.1, A-4).
 
-    Within one ball's candidates ``b0:b1``: an edge or vertex contact is dropped
-    when a facet that shares that edge/vertex touches the ball on its face or on
-    another edge; contacts of one wall with the same closest point are merged
-    into one. When the surviving contact is not the one that carried the
-    history, the history moves to it (the law then rotates it into the new
-    plane).
+    Within one ball's candidates ``b0:b1`` (``feature < 0`` marks a facet the ball
+    is behind): an edge or vertex contact is dropped when a facet of the same wall
+    that contains that edge/vertex has a different closest point (which is then
+    nearer, so the edge/vertex is no local minimum of the distance to the surface);
+    contacts of one wall with the same closest point are merged into one, keeping
+    the one with history, else the lowest index. The decisions use the geometry
+    only, so they do not depend on the order of the candidates. When a contact
+    with history is dropped, its state moves to the nearest surviving contact of
+    that wall without history (the law then rotates it into the new plane).
     """
+    # Pass 1: feature contacts that are not local minima (keep 1 -> 2).
     for a in range(b0, b1):
         pa = WC.piece[a]
-        if WC.keep[a] == 0 or Wl.ptype[pa] != TRIANGLE:
+        fa = WC.feature[a]
+        if WC.keep[a] == 0 or Wl.ptype[pa] != TRIANGLE or fa <= 0:
             continue
         wa = Wl.pwall[pa]
         for b in range(b0, b1):
-            if b == a or WC.keep[b] == 0:
-                continue
             pb = WC.piece[b]
-            if Wl.ptype[pb] != TRIANGLE or Wl.pwall[pb] != wa:
+            if (b == a or WC.feature[b] < 0 or Wl.ptype[pb] != TRIANGLE
+                    or Wl.pwall[pb] != wa):
                 continue
-            same = (abs(WC.q[a, 0] - WC.q[b, 0]) + abs(WC.q[a, 1] - WC.q[b, 1])
-                    + abs(WC.q[a, 2] - WC.q[b, 2])) <= 1e-12 * radius
-            fa = WC.feature[a]
-            fb = WC.feature[b]
-            drop_a = False
-            if same:
-                # Keep the one that carried history, else the lower index.
-                a_hist = (WC.cflag[a] & F_ACTIVE) != 0
-                b_hist = (WC.cflag[b] & F_ACTIVE) != 0
-                drop_a = (b_hist and not a_hist) or (a_hist == b_hist and b < a)
-            elif fa != 0 and _shares_vertices(Wl, pa, pb, fa):
-                drop_a = fb == 0 or fb < 4
-            if drop_a:
-                WC.keep[a] = 0
-                if (WC.cflag[a] & F_ACTIVE) and not (WC.cflag[b] & F_ACTIVE):
-                    WC.fs[b, :] = WC.fs[a, :]
-                    WC.fn[b] = WC.fn[a]
-                    WC.nold[b, :] = WC.nold[a, :]
-                    WC.cflag[b] = WC.cflag[a]
+            if _shares_vertices(Wl, pa, pb, fa) and not _same_point(WC, a, b, radius):
+                WC.keep[a] = 2
                 break
+    # Pass 2: duplicates among the survivors (keep 1 -> 3); priority: history, then index.
+    for a in range(b0, b1):
+        pa = WC.piece[a]
+        if WC.keep[a] != 1 or Wl.ptype[pa] != TRIANGLE:
+            continue
+        wa = Wl.pwall[pa]
+        a_hist = (WC.cflag[a] & F_ACTIVE) != 0
+        for b in range(b0, b1):
+            pb = WC.piece[b]
+            if (b == a or (WC.keep[b] != 1 and WC.keep[b] != 3) or Wl.ptype[pb] != TRIANGLE
+                    or Wl.pwall[pb] != wa or not _same_point(WC, a, b, radius)):
+                continue
+            b_hist = (WC.cflag[b] & F_ACTIVE) != 0
+            if (b_hist and not a_hist) or (a_hist == b_hist and b < a):
+                WC.keep[a] = 3
+                break
+    # Pass 3: hand the history of dropped contacts on, then drop them.
+    for a in range(b0, b1):
+        if WC.keep[a] < 2:
+            continue
+        if WC.cflag[a] & F_ACTIVE:
+            wa = Wl.pwall[WC.piece[a]]
+            best = -1
+            dbest = 0.0
+            for b in range(b0, b1):
+                if (WC.keep[b] != 1 or (WC.cflag[b] & F_ACTIVE) != 0
+                        or Wl.ptype[WC.piece[b]] != TRIANGLE or Wl.pwall[WC.piece[b]] != wa):
+                    continue
+                d = ((WC.q[a, 0] - WC.q[b, 0]) ** 2 + (WC.q[a, 1] - WC.q[b, 1]) ** 2
+                     + (WC.q[a, 2] - WC.q[b, 2]) ** 2)
+                if best < 0 or d < dbest:
+                    best = b
+                    dbest = d
+            if best >= 0:
+                WC.fs[best, :] = WC.fs[a, :]
+                WC.fn[best] = WC.fn[a]
+                WC.nold[best, :] = WC.nold[a, :]
+                WC.cflag[best] = WC.cflag[a]
+        WC.keep[a] = 0
 
 
 @njit(cache=True, parallel=True)
@@ -348,7 +382,7 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 w_nrm[k, 1] = ny
                 w_nrm[k, 2] = nz
                 w_gap[k] = gap
-                w_feature[k] = feat
+                w_feature[k] = feat if ok else -1
                 pw = props[b_material[i], Wl.material[Wl.pwall[pc]]]
                 w_keep[k] = 1 if (ok and gap <= pw[6]) else 0
                 if Wl.ptype[pc] == TRIANGLE:

@@ -638,7 +638,7 @@ class Simulation:
                 self.step += done
                 self.time += done * self.dt
                 if first:
-                    self.ledger.reference = self._energy_total()
+                    self.ledger.reference = self._energy_total() - self._leapfrog_offset()
                     first = False
                 if status == 1:
                     self._needs_build = True
@@ -820,6 +820,27 @@ class Simulation:
         return {"kinetic": ke, "strain": strain, "gravity": pot, "slip": slip, "dashpot": dash,
                 "local_damping": damp, "bond_break": bond, "wall_work": work, "total": total,
                 "reference": ref, "balance": total - ref}
+
+    def _leapfrog_offset(self) -> float:
+        """Half-step terms of the leapfrog energy identity at the last step (J).
+
+        Between steps, total energy plus local-damping ledger changes by exactly
+        telescoping terms, per degree of freedom ``m' (dt/2)^2 a^2 / 2 - (dt/2) F_d v``
+        (``a`` the last acceleration, ``F_d`` the damping force, ``v`` the half-step
+        velocity; rotations alike), which vanish at rest. Taken out of the reference,
+        the start-up step's unbalanced forces leave no O(dt) offset in ``balance``.
+        """
+        b = self.balls
+        h = 0.5 * self.dt
+        bits = np.arange(3)
+        free_t = ((b.fixed[:, None] >> bits) & 1) == 0
+        free_r = ((b.fixed[:, None] >> (bits + 3)) & 1) == 0
+        m = (1.0 / b.inv_mass)[:, None]
+        inertia = (1.0 / b.inv_inertia)[:, None]
+        fd = np.where(free_t, m * b.accel - b.force, 0.0)
+        td = np.where(free_r, inertia * b.ang_accel - b.torque, 0.0)
+        return float((0.5 * m * h * h * b.accel ** 2 - h * fd * b.vel).sum()
+                     + (0.5 * inertia * h * h * b.ang_accel ** 2 - h * td * b.spin).sum())
 
     def _energy_total(self) -> float:
         e = self.energy()

@@ -476,6 +476,24 @@ def specimen_packing(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig,
             "packing_fraction": phi, "particle_density": cfg.bulk_density / phi}
 
 
+def _solve(sim: Simulation, ratio: float, check_every: int, max_steps: int,
+           say: Callable[[str], None], label: str, log_every: int = 20_000) -> bool:
+    """``sim.solve`` (mean ratio) with a progress line every ``log_every`` steps."""
+    step0 = sim.step
+    t0 = time.perf_counter()
+    state = {"next": log_every}
+
+    def done(s: Simulation) -> bool:
+        r = s.unbalanced_ratio("mean")
+        if s.step - step0 >= state["next"]:
+            state["next"] += log_every
+            say(f"  {label}: step {s.step - step0}, mean unbalanced ratio {r:.3g} "
+                f"({time.perf_counter() - t0:.0f} s)")
+        return r < ratio
+
+    return sim.run_until(done, check_every, max_steps)
+
+
 def _cache_dir(cache_dir) -> Path:
     if cache_dir is not None:
         return Path(cache_dir)
@@ -531,7 +549,7 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
         sim.update_material(RESIDUE, local_damping=0.0)
         for wall_mat in (RESIDUE, PLATEN, SIDE):
             sim.set_pair_properties(RESIDUE, wall_mat, normal_damping_ratio=beta)
-    ok = sim.solve(cfg.equilibrium_ratio, "mean", check_every=500, max_steps=3_000_000)
+    ok = _solve(sim, cfg.equilibrium_ratio, 500, 3_000_000, say, "deposition")
     if not ok:
         raise SimulationError("specimen deposition did not reach the equilibrium ratio "
                               f"{cfg.equilibrium_ratio} in 3e6 steps")
@@ -545,7 +563,7 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
     sim.update_material(RESIDUE, **changes)
     for wall_mat in (RESIDUE, PLATEN, SIDE):
         sim.set_pair_properties(RESIDUE, wall_mat, normal_damping_ratio=0.0)
-    sim.solve(cfg.equilibrium_ratio, "mean", check_every=200, max_steps=1_000_000)
+    _solve(sim, cfg.equilibrium_ratio, 200, 1_000_000, say, "settling")
     packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
     ztop = float((sim.balls.pos[:, 2] + sim.balls.radius).max())
     add_top_platen(sim, cfg, ztop + cfg.ridge_height + 0.1 * cfg.diameter)
@@ -784,12 +802,15 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
 
 
 def _rotation_profile(sim, cfg, walls, omega, dtheta, start) -> tuple[dict, dict]:
-    """Particle rotation about the axis over the residual window, as a fraction of the
-    bottom platen's, binned by height; and the slip of the layers next to the platens.
+    """Particle rotation about the axis over the residual window, binned by height.
 
-    ``1`` = moves with the bottom platen, ``0`` = stays with the top platen.  The
-    layer next to a platen is the particles whose centre lies within one
-    diameter beyond the ridge crests (those in the troughs included).
+    The rotation is a fraction of the bottom platen's: ``1`` = moves with the bottom
+    platen, ``0`` = stays with the (non-rotating) top platen.  Bins are about one
+    particle diameter high, from base plane to base plane.  The *jumps* are the
+    differences between neighbours in the sequence (bottom platen = 1, bins, top
+    platen = 0): the first and last are the slips of the particle layers next to
+    the platens, the others the shear inside the specimen.  The shear band lies
+    inside the specimen when the largest jump is an interior one.
     """
     if start is None:
         return {}, {}
@@ -797,21 +818,394 @@ def _rotation_profile(sim, cfg, walls, omega, dtheta, start) -> tuple[dict, dict
     turn = omega * (sim.time - t_start)
     if turn <= 0:
         return {}, {}
-    frac = (dtheta - d0) / turn
+    # dtheta is measured about +z; the platen turns about -z (clockwise).
+    frac = -(dtheta - d0) / turn
     z = sim.balls.pos[:, 2]
     zb = float(walls["bottom"].center[2])
     zt = float(walls["top"].center[2])
-    hr = cfg.ridge_height if cfg.n_ridges else 0.0
-    bottom_layer = z < zb + hr + cfg.diameter
-    top_layer = z > zt - hr - cfg.diameter
     nbins = max(3, int(round((zt - zb) / cfg.diameter)))
     edges = np.linspace(zb, zt, nbins + 1)
     idx = np.clip(np.searchsorted(edges, z) - 1, 0, nbins - 1)
-    mean = np.array([frac[idx == k].mean() if np.any(idx == k) else np.nan for k in range(nbins)])
     count = np.bincount(idx, minlength=nbins)
+    mean = np.bincount(idx, weights=frac, minlength=nbins) / np.maximum(count, 1)
+    mean[count == 0] = np.nan
     profile = {"height_m": (0.5 * (edges[:-1] + edges[1:]) - zb).tolist(),
                "rotation_fraction": mean.tolist(), "n_particles": count.tolist()}
-    b_rot = float(frac[bottom_layer].mean()) if bottom_layer.any() else float("nan")
-    t_rot = float(frac[top_layer].mean()) if top_layer.any() else float("nan")
+    filled = mean[count > 0]
+    seq = np.concatenate([[1.0], filled, [0.0]])
+    jumps = seq[:-1] - seq[1:]
+    b_rot, t_rot = float(filled[0]), float(filled[-1])
     return profile, {"bottom_layer_rotation": b_rot, "top_layer_rotation": t_rot,
-                     "bottom_slip": 1.0 - b_rot, "top_slip": t_rot}
+                     "bottom_slip": float(jumps[0]), "top_slip": float(jumps[-1]),
+                     "max_interior_jump": float(jumps[1:-1].max()) if len(jumps) > 2 else 0.0,
+                     "band_inside": bool(len(jumps) > 2
+                                         and jumps[1:-1].max() >= max(jumps[0], jumps[-1]))}
+
+
+def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
+                 progress: Callable[[str, float], None] | None = None,
+                 snapshot_dir: Path | None = None, threads: int | None = None) -> dict:
+    """Load the prepared specimen, assign the microparameters, compress and shear at ``stress``.
+
+    Returns a plain dict (picklable; the process pool sends it back) with the
+    curve records, the residual strength and the run's diagnostics.
+    """
+    from agridem.analysis.strength import residual_strength
+
+    cfg = cfg if cfg.k is not None else cfg.resolved()
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    sim = Simulation.load_checkpoint(specimen)
+    # Paper 4.1.3: the residue's microparameters (kn = ks = k, mu; local damping 0.7,
+    # viscous damping 0) are assigned to the settled specimen.
+    sim.update_material(RESIDUE, kn=cfg.k, ks=cfg.k, mu=cfg.mu, local_damping=cfg.local_damping,
+                        normal_damping_ratio=0.0, shear_damping_ratio=0.0)
+    for wall_mat in (PLATEN, SIDE):
+        sim.update_material(wall_mat, kn=cfg.k, ks=cfg.k)
+    sim.set_pair_properties(RESIDUE, PLATEN, mu=cfg.platen_friction)
+    info = compress(sim, cfg, stress, progress)
+    t1 = time.perf_counter()
+    out = shear(sim, cfg, stress, progress, snapshot_dir)
+    t2 = time.perf_counter()
+    rec = out["records"]
+    u = np.array([r["displacement_m"] for r in rec])
+    tau = np.array([r["shear_stress_pa"] for r in rec])
+    sig = np.array([r["normal_stress_pa"] for r in rec])
+    lo, hi = cfg.residual_window
+    res = residual_strength(u, tau, (lo, min(hi, cfg.shear_displacement)), sig)
+    shear_sig = sig[u >= min(cfg.record_interval * 2, 0.1 * cfg.shear_displacement)]
+    dev = float(np.max(np.abs(shear_sig / stress - 1.0))) if len(shear_sig) else float("nan")
+    return {
+        "normal_stress_target_pa": stress,
+        "records": rec,
+        "residual": res.as_dict(),
+        "servo_max_deviation": dev,
+        "wall_s": t2 - t0,
+        "compress_wall_s": t1 - t0,
+        "shear_wall_s": t2 - t1,
+        "cpu_s": time.process_time() - c0,
+        "threads": _numba_threads(),
+        "n_particles": sim.n_balls,
+        "particle_density": float(sim.materials[sim.material_index(RESIDUE)].density),
+        **info,
+        **{k: v for k, v in out.items() if k != "records"},
+    }
+
+
+def _numba_threads() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
+
+
+def _worker(cfg_dict: dict, stress: float, specimen: str, queue, index: int,
+            snapshot_dir: str | None, threads: int | None) -> dict:
+    cfg = RingShearConfig.from_dict(cfg_dict)
+
+    def report(stage: str, value: float) -> None:
+        if queue is not None:
+            queue.put((index, stage, value))
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = run_pressure(cfg, stress, Path(specimen), report,
+                              Path(snapshot_dir) if snapshot_dir else None, threads)
+    result["warnings"] = [str(w.message) for w in caught]
+    return result
+
+
+# ============================================================================ whole test
+@dataclass
+class PressureRun:
+    """One normal stress: its curve and diagnostics."""
+
+    normal_stress_target_pa: float
+    curve: Any  # pandas.DataFrame
+    residual: dict
+    info: dict
+
+    @property
+    def residual_shear_stress_pa(self) -> float:
+        return self.residual["shear_stress_pa"]
+
+
+@dataclass
+class RingShearResult:
+    """What :func:`run_ring_shear` returns.
+
+    ``curves``: a DataFrame with every record of every pressure (column
+    ``normal_stress_target_pa`` tells them apart); ``runs``: per-pressure
+    details; ``envelope``: the Mohr-Coulomb fit; ``summary``: what
+    ``summary.json`` holds.
+    """
+
+    config: RingShearConfig
+    curves: Any
+    runs: list[PressureRun]
+    envelope: Any
+    specimen: dict
+    summary: dict
+    out: Path | None = None
+
+    @property
+    def phi_deg(self) -> float:
+        return self.envelope.phi_deg
+
+    @property
+    def cohesion_pa(self) -> float:
+        return self.envelope.cohesion_pa
+
+    @property
+    def r2(self) -> float:
+        return self.envelope.r2
+
+    @property
+    def relative_error(self) -> float | None:
+        return self.envelope.relative_error
+
+    @property
+    def residual_shear_stress_pa(self) -> list[float]:
+        return [r.residual_shear_stress_pa for r in self.runs]
+
+
+def _default_workers(n: int) -> int:
+    return max(1, min(n, os.cpu_count() or 1))
+
+
+def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: int | None = None,
+                   cache_dir=None, progress: bool = True, log: Callable[[str], None] | None = None,
+                   vtk: bool = False, **overrides) -> RingShearResult:
+    """Run the virtual ring shear test at every normal stress and fit the envelope.
+
+    ``config`` (or keyword ``overrides`` of :class:`RingShearConfig`; ``quick=True``
+    starts from :func:`quick_config`).  The specimen is prepared once (or reused
+    from ``cache_dir``); the pressures run concurrently in ``workers`` processes
+    (default: one per pressure, at most one per core), each with
+    ``cores // workers`` numba threads.  With ``out`` every output file is written
+    there (see :func:`write_outputs`).
+    """
+    import pandas as pd
+
+    from agridem.analysis.envelope import mohr_coulomb_fit
+
+    t_start = time.perf_counter()
+    if config is None:
+        config = quick_config(**{k: v for k, v in overrides.items() if k != "quick"}) \
+            if overrides.get("quick") else RingShearConfig(**overrides)
+    elif overrides:
+        config = dataclasses.replace(config, **overrides)
+    cfg = config.resolved()
+    say = log or (lambda s: None)
+    n = len(cfg.pressures)
+    workers = _default_workers(n) if workers is None else int(workers)
+    if workers < 1:
+        raise ConfigError(f"workers = {workers} must be >= 1")
+    cores = os.cpu_count() or 1
+    threads = cfg.threads or max(1, cores // min(workers, n))
+    out_path = Path(out) if out is not None else None
+    if out_path is not None:
+        out_path.mkdir(parents=True, exist_ok=True)
+    if vtk and out_path is not None and cfg.snapshots == 0:
+        cfg = dataclasses.replace(cfg, snapshots=20)
+    spec_path, spec_info = prepare_specimen(cfg, cache_dir, log=say, threads=threads)
+    say(("reusing" if spec_info.get("reused") else "prepared") + f" specimen {spec_path}")
+
+    def snap_dir(i: int) -> str | None:
+        if out_path is None or not cfg.snapshots:
+            return None
+        return str(out_path / "vtk" / f"sigma_{_kpa(cfg.pressures[i])}kPa")
+
+    results: list[dict | None] = [None] * n
+    bar = _Progress(cfg, enabled=progress)
+    try:
+        if workers == 1:
+            for i, p in enumerate(cfg.pressures):
+                def report(stage, value, i=i):
+                    bar.update(i, stage, value)
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    r = run_pressure(cfg, p, spec_path, report,
+                                     Path(snap_dir(i)) if snap_dir(i) else None, threads)
+                r["warnings"] = [str(w.message) for w in caught]
+                results[i] = r
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            ctx = mp.get_context("spawn")  # numba's threading layers are not fork-safe
+            with ctx.Manager() as manager:
+                queue = manager.Queue()
+                with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                    futs = {pool.submit(_worker, cfg.to_dict(), p, str(spec_path), queue, i,
+                                        snap_dir(i), threads): i
+                            for i, p in enumerate(cfg.pressures)}
+                    pending = set(futs)
+                    while pending:
+                        while not queue.empty():
+                            bar.update(*queue.get())
+                        done = {f for f in pending if f.done()}
+                        for f in done:
+                            results[futs[f]] = f.result()
+                        pending -= done
+                        time.sleep(0.2)
+                    while not queue.empty():
+                        bar.update(*queue.get())
+    finally:
+        bar.close()
+    runs = []
+    frames = []
+    for r in results:
+        df = pd.DataFrame(r["records"])
+        df.insert(0, "normal_stress_target_pa", r["normal_stress_target_pa"])
+        frames.append(df)
+        info = {k: v for k, v in r.items() if k not in ("records", "residual")}
+        runs.append(PressureRun(r["normal_stress_target_pa"], df, r["residual"], info))
+        for w in r.get("warnings", []):
+            warnings.warn(w, RuntimeWarning, stacklevel=2)
+    curves = pd.concat(frames, ignore_index=True)
+    sig = [r.residual["normal_stress_pa"] for r in runs]
+    tau = [r.residual["shear_stress_pa"] for r in runs]
+    envelope = (mohr_coulomb_fit(sig, tau, cfg.measured_phi_deg) if n >= 2 else None)
+    wall_s = time.perf_counter() - t_start
+    summary = _summary(cfg, runs, envelope, spec_info, wall_s, workers, threads)
+    result = RingShearResult(cfg, curves, runs, envelope, spec_info, summary, out_path)
+    if out_path is not None:
+        write_outputs(result, out_path)
+    return result
+
+
+def _kpa(p: float) -> str:
+    return f"{p / 1e3:g}".replace(".", "p")
+
+
+def _summary(cfg, runs, envelope, spec_info, wall_s, workers, threads) -> dict:
+    e = envelope
+    return {
+        "test": "ring_shear",
+        "material": cfg.material,
+        "k": cfg.k,
+        "mu": cfg.mu,
+        "quick": cfg.quick,
+        "normal_stress_pa": [r.normal_stress_target_pa for r in runs],
+        "normal_stress_measured_pa": [r.residual["normal_stress_pa"] for r in runs],
+        "residual_shear_stress_pa": [r.residual["shear_stress_pa"] for r in runs],
+        "residual_shear_stress_std_pa": [r.residual["std_pa"] for r in runs],
+        "residual_window_m": list(cfg.residual_window),
+        "phi_deg": e.phi_deg if e else None,
+        "cohesion_pa": e.cohesion_pa if e else None,
+        "r2": e.r2 if e else None,
+        "measured_phi_deg": cfg.measured_phi_deg,
+        "relative_error": e.relative_error if e else None,
+        "relative_error_pct": e.relative_error_pct if e else None,
+        "n_particles": cfg.n_particles,
+        "diameter_m": cfg.diameter,
+        "particle_density": spec_info.get("particle_density"),
+        "bulk_density": spec_info.get("bulk_density"),
+        "packing_fraction": spec_info.get("packing_fraction"),
+        "inertial_number_max": max(r.info["inertial_number_max"] for r in runs),
+        "inertial_number_per_run": [r.info["inertial_number_max"] for r in runs],
+        "inertial_number_limit": cfg.inertial_number_limit,
+        "shear_speed_m_s": [r.info["shear_speed_m_s"] for r in runs],
+        "servo_max_deviation": [r.info["servo_max_deviation"] for r in runs],
+        "bottom_slip": [r.info.get("bottom_slip") for r in runs],
+        "top_slip": [r.info.get("top_slip") for r in runs],
+        "max_interior_jump": [r.info.get("max_interior_jump") for r in runs],
+        "band_inside": [r.info.get("band_inside") for r in runs],
+        "shear_displacement_m": cfg.shear_displacement,
+        "steps_per_run": [r.info["compress_steps"] + r.info["shear_steps"] for r in runs],
+        "wall_s": wall_s,
+        "wall_s_per_run": [r.info["wall_s"] for r in runs],
+        "cpu_s_per_run": [r.info["cpu_s"] for r in runs],
+        "specimen_wall_s": 0.0 if spec_info.get("reused") else spec_info.get("wall_s"),
+        "specimen_reused": bool(spec_info.get("reused")),
+        "workers": workers,
+        "threads_per_worker": threads,
+        "seed": cfg.seed,
+        "version": __version__,
+        "warnings": [w for r in runs for w in r.info.get("warnings", [])],
+    }
+
+
+def write_outputs(result: RingShearResult, out: Path) -> None:
+    """summary.json, one CSV per pressure, the two figures, the profiles and manifest.json."""
+    from agridem.analysis.plots import plot_envelope, plot_stress_displacement
+    from agridem.io.manifest import write_manifest
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = result.config
+    columns = ["displacement_m", "shear_stress_pa", "normal_stress_pa", "platen_height_m",
+               "unbalanced_ratio", "coordination_number", "inertial_number", "specimen_height_m",
+               "shear_stress_bottom_pa", "normal_stress_bottom_pa", "time_s", "step"]
+    files = []
+    for r in result.runs:
+        name = f"rst_sigma_{_kpa(r.normal_stress_target_pa)}kPa.csv"
+        r.curve[columns].to_csv(out / name, index=False, float_format="%.6g")
+        files.append(name)
+        prof = r.info.get("profile") or {}
+        if prof:
+            import pandas as pd
+
+            pname = f"rst_profile_{_kpa(r.normal_stress_target_pa)}kPa.csv"
+            pd.DataFrame(prof).to_csv(out / pname, index=False, float_format="%.6g")
+            files.append(pname)
+    summary = dict(result.summary)
+    summary["files"] = files + ["stress_displacement.png", "envelope.png", "manifest.json"]
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    plot_stress_displacement(result.curves, out / "stress_displacement.png",
+                             title=f"Ring shear test, {cfg.material}"
+                                   + (" (quick case)" if cfg.quick else ""))
+    if result.envelope is not None:
+        plot_envelope(result.envelope, out / "envelope.png",
+                      title=f"Failure envelope, {cfg.material}")
+    write_manifest(out / "manifest.json", command="rst", config=cfg.to_dict(), seed=cfg.seed,
+                   wall_s=result.summary["wall_s"],
+                   threads=result.summary["threads_per_worker"],
+                   extra={"workers": result.summary["workers"], "specimen": result.specimen})
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+class _Progress:
+    """A rich progress bar per pressure (displacement in mm); silent when disabled."""
+
+    def __init__(self, cfg: RingShearConfig, enabled: bool = True):
+        self.cfg = cfg
+        self.bar = None
+        if not enabled:
+            return
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                            TextColumn("{task.fields[stage]}"),
+                            TextColumn("{task.completed:.1f}/{task.total:.0f} mm"),
+                            TimeElapsedColumn())
+        self.tasks = [self.bar.add_task(f"sigma = {p / 1e3:g} kPa", total=cfg.shear_displacement * 1e3,
+                                        stage="waiting") for p in cfg.pressures]
+        self.bar.start()
+
+    def update(self, index: int, stage: str, value: float) -> None:
+        if self.bar is None:
+            return
+        if stage == "shear":
+            self.bar.update(self.tasks[index], completed=value * 1e3, stage="shearing")
+        else:
+            self.bar.update(self.tasks[index], stage=f"compressing {100 * value:.0f}%")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()

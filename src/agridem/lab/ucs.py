@@ -31,17 +31,22 @@ Procedure (the usual PFC bonded-specimen genesis, [P&C04] section 3; choices mar
 4. **Compression** (:func:`compress`). Both platens approach each other at a constant
    speed, ``strain_rate`` x height. *Quasi-static rate:* the strain rate is chosen so
    that the inertial number ``I = strain_rate d / sqrt(sigma / rho)`` at the bond
-   strength scale ``sigma = pb_ten`` is ``inertial_number`` (2e-4; physics.md 4.5 asks
-   for < 1e-3), and ``I`` at the peak is reported. Axial stress = mean of the two
-   platen forces / initial cross-section; strain = platen approach / initial height.
-   The run stops once the stress has fallen below ``stop_fraction`` of the peak, or at
-   ``max_strain``.
+   strength ``sigma = pb_ten`` is ``inertial_number`` (2.5e-5; physics.md 4.5 asks for
+   < 1e-3); the peak stress is lower than ``pb_ten``, so ``I`` there is about 5e-5 (it is
+   reported). The inertial number alone is not enough for a specimen: the time to the
+   peak must also span many elastic wave transits (here about 20; at a four times higher
+   rate the rising branch shows the steps of a wave bouncing between the platens), and
+   the platens start smoothly (speed ramped over ``ramp_strain``) so as not to launch
+   such a wave. Axial stress = mean of the two platen forces / initial cross-section;
+   strain = platen approach / initial height. The run stops once the stress has fallen
+   below ``stop_fraction`` of the peak, or at ``max_strain``.
 5. **Results** (:func:`analyse`). Peak stress and strain, Young's modulus (least-squares
    slope of the pre-peak curve between 10 % and 50 % of the peak), bond breakages by
-   mode over strain, and where the bonds broke: the crack positions are tested for a
-   planar band (:func:`shear_band`), and the share of post-peak cracks inside the best
-   band is compared with the share of particles there (``localisation_index`` > 1:
-   cracks concentrate in a band).
+   mode over strain, and where the bonds broke: the post-peak crack positions are
+   searched for the planar band three diameters wide that holds most of them
+   (:func:`shear_band`); ``localisation_index`` compares that share with what the same
+   search finds in as many randomly drawn particle centres (about 1: spread out;
+   clearly above 1: a band).
 
 Outputs in ``out_dir``: ``ucs_curve.csv`` (strain, stress, broken bonds), ``cracks.csv``
 (where and when every bond broke), ``summary.json`` and ``ucs.png``.
@@ -67,7 +72,7 @@ from agridem.engine.materials import Material
 from agridem.engine.pbond import BROKEN_SHEAR, BROKEN_TENSION
 from agridem.engine.simulation import Simulation
 from agridem.errors import ConfigError, SimulationError
-from agridem.lab.specimen import cycle_to_rest, servo_compact, temporary_material
+from agridem.lab.specimen import servo_compact, temporary_material
 from agridem.presets import get_paper_material
 
 __all__ = ["UCSConfig", "UCSResult", "analyse", "bond_specimen", "build_model", "compress",
@@ -96,10 +101,11 @@ class UCSConfig:
     seating_stress: float = 50.0  # Pa
     bond_gap: float = 0.0  # x mean radius; 0 = PFC's default (touching contacts)
     platen_friction: float = 0.5
-    inertial_number: float = 2.0e-4
-    max_strain: float = 0.03
-    stop_fraction: float = 0.6
-    record_every: int = 20  # steps between curve points
+    inertial_number: float = 2.5e-5  # at the stress pb_ten; about 5e-5 at the peak
+    ramp_strain: float = 1.0e-4  # platen speed rises linearly over this strain
+    max_strain: float = 0.02
+    stop_fraction: float = 0.4
+    record_every: int = 10  # steps between curve points
     equilibrium_ratio: float = 1e-3
     density_scale: float = 1.0
     seed: int = 1
@@ -124,6 +130,7 @@ class UCSConfig:
         check("platen_friction", self.platen_friction >= 0, ">= 0")
         check("inertial_number", 0 < self.inertial_number <= 1e-2, "0..1e-2")
         check("max_strain", 0 < self.max_strain <= 0.5, "0..0.5")
+        check("ramp_strain", 0 <= self.ramp_strain < self.max_strain, "0 <= ramp < max_strain")
         check("stop_fraction", 0 < self.stop_fraction < 1, "0..1")
         check("record_every", self.record_every >= 1, ">= 1 step")
         check("density_scale", self.density_scale >= 1, ">= 1")
@@ -209,21 +216,45 @@ def prepare_specimen(cfg: UCSConfig, log: Log | None = None) -> Simulation:
                                 count=cfg.n_particles)
     sim.add_balls(pos, rad, SOIL)
     area = _area(cfg)
-    # The platen closes in at up to 1 m/s (a few per cent of a step's skin) until it
-    # touches, then the servo takes over.
-    speed = 1.0
     soil = sim.materials[sim.material_index(SOIL)]
     say(f"compacting {cfg.n_particles} balls (d = {2e3 * cfg.radius:g} mm) to "
         f"{cfg.compaction_stress:g} Pa at mu = {cfg.compaction_friction:g}")
     with temporary_material(sim, SOIL, mu=cfg.compaction_friction):
-        servo_compact(sim, "top", cfg.compaction_stress, area, (0.0, 0.0, -1.0),
-                      tolerance=0.05, ratio=cfg.equilibrium_ratio, max_speed=speed,
-                      check_every=200, max_steps=400_000, average_over=5)
-    say(f"settling at mu = {soil.mu:g}")
-    servo_compact(sim, "top", cfg.compaction_stress, area, (0.0, 0.0, -1.0), tolerance=0.05,
-                  ratio=cfg.equilibrium_ratio, max_speed=speed, check_every=200,
-                  max_steps=400_000, average_over=5)
+        # Without gravity a servo would creep: the few balls ahead of the platen resist
+        # only by their (damped) inertia, which it reads as stress. So both platens close
+        # in at a fixed speed to a packing of 0.55 - below jamming, so nothing is
+        # overloaded - and the servo takes over from there.
+        _close_platens(sim, cfg, packing=0.55, speed=0.5)
+        say(f"  platens closed to a packing of 0.55 ({sim.step} steps); servo")
+        r = servo_compact(sim, "top", cfg.compaction_stress, area, (0.0, 0.0, -1.0),
+                          tolerance=0.05, ratio=cfg.equilibrium_ratio, max_speed=0.05,
+                          check_every=200, max_steps=400_000, average_over=5)
+        say(f"  at {r.stress:.4g} Pa, ratio {r.ratio:.2g} ({r.steps} steps)")
+    r = servo_compact(sim, "top", cfg.compaction_stress, area, (0.0, 0.0, -1.0), tolerance=0.05,
+                      ratio=cfg.equilibrium_ratio, max_speed=0.05, check_every=200,
+                      max_steps=400_000, average_over=5)
+    say(f"settled at mu = {soil.mu:g}: {r.stress:.4g} Pa, ratio {r.ratio:.2g} ({r.steps} steps)")
     return sim
+
+
+def _close_platens(sim: Simulation, cfg: UCSConfig, packing: float, speed: float) -> None:
+    """Move both platens towards each other at ``speed`` until the mould holds ``packing``."""
+    rm = mould_geometry(cfg)[0]
+    solid = float((4.0 / 3.0 * math.pi * sim.balls.radius ** 3).sum())
+    top, bottom = sim.wall("top"), sim.wall("bottom")
+    gap = float(top.center[2] - bottom.center[2])
+    target = solid / (packing * math.pi * rm ** 2)
+    if gap <= target:
+        return
+    top.velocity = (0.0, 0.0, -speed)
+    bottom.velocity = (0.0, 0.0, speed)
+    while gap > target:
+        # Chunks of at most a tenth of the remaining travel (the timestep may change).
+        steps = max(int(0.1 * (gap - target) / (2.0 * speed * max(sim.dt, 1e-9))), 1)
+        sim.run(min(steps, 500))
+        gap = float(top.center[2] - bottom.center[2])
+    top.stop()
+    bottom.stop()
 
 
 def specimen_state(sim: Simulation, cfg: UCSConfig) -> dict[str, float]:
@@ -275,10 +306,14 @@ def compress(sim: Simulation, cfg: UCSConfig, log: Log | None = None,
     h0 = float(top.center[2] - bottom.center[2])
     rate = strain_rate_for(cfg)
     v = 0.5 * rate * h0
-    top.velocity = (0.0, 0.0, -v)
-    bottom.velocity = (0.0, 0.0, v)
-    if cracks is not None:
-        sim.every(cfg.record_every, cracks, name="cracks")
+
+    def set_speed(strain: float) -> None:
+        f = 1.0 if cfg.ramp_strain <= 0 else min(1.0, max(strain / cfg.ramp_strain, 0.05))
+        top.velocity = (0.0, 0.0, -f * v)
+        bottom.velocity = (0.0, 0.0, f * v)
+
+    set_speed(0.0)
+    handle = sim.every(cfg.record_every, cracks, name="cracks") if cracks is not None else None
     rows: dict[str, list[float]] = {k: [] for k in (
         "step", "time_s", "axial_strain", "axial_stress_pa", "top_stress_pa",
         "bottom_stress_pa", "broken_tension", "broken_shear", "intact_bonds")}
@@ -305,6 +340,7 @@ def compress(sim: Simulation, cfg: UCSConfig, log: Log | None = None,
     while True:
         sim.run(cfg.record_every)
         strain, stress = record()
+        set_speed(strain)
         if stress > peak:
             peak, strain_peak = stress, strain
         if strain >= next_report:
@@ -317,9 +353,9 @@ def compress(sim: Simulation, cfg: UCSConfig, log: Log | None = None,
             break
     top.stop()
     bottom.stop()
-    if cracks is not None:
+    if cracks is not None and handle is not None:
         cracks(sim)
-        sim.callbacks = [cb for cb in sim.callbacks if cb.name != "cracks"]
+        sim.remove_callback(handle)
     return {k: np.asarray(v) for k, v in rows.items()}
 
 
@@ -338,44 +374,50 @@ def youngs_modulus(strain: np.ndarray, stress: np.ndarray, lo: float = 0.1,
     return float(np.polyfit(e[sel], s[sel], 1)[0])
 
 
-def shear_band(points: np.ndarray, reference: np.ndarray, width: float,
-               centre: np.ndarray) -> dict[str, float]:
+def _best_band(p: np.ndarray, width: float, span: float) -> tuple[float, np.ndarray, float, float, float]:
+    """Plane (share of ``p`` inside, normal, dip, azimuth, offset) holding most of ``p``."""
+    best = (-1.0, np.zeros(3), 0.0, 0.0, 0.0)
+    offsets = np.arange(-span, span + 1e-12, 0.25 * width)
+    for dip in np.arange(30.0, 86.0, 5.0):
+        for az in np.arange(0.0, 180.0, 10.0):
+            d, a = math.radians(dip), math.radians(az)
+            n = np.array([math.sin(d) * math.cos(a), math.sin(d) * math.sin(a), math.cos(d)])
+            inside = np.abs((p @ n)[None, :] - offsets[:, None]) <= 0.5 * width
+            frac = inside.mean(axis=1)
+            i = int(np.argmax(frac))
+            if frac[i] > best[0]:
+                best = (float(frac[i]), n, float(dip), float(az), float(offsets[i]))
+    return best
+
+
+def shear_band(points: np.ndarray, reference: np.ndarray, width: float, centre: np.ndarray,
+               seed: int = 0) -> dict[str, float]:
     """Best planar band of ``width`` through the crack ``points``.
 
     Tries planes inclined 30-85 degrees to the horizontal (5-degree steps), every
-    10 degrees of azimuth, at offsets across the specimen; keeps the one holding the
-    largest share of ``points``. ``localisation_index`` = that share / the share of
-    ``reference`` points (the particle centres) in the same band: about 1 for cracks
-    spread like the particles, larger when they concentrate in a band.
+    10 degrees of azimuth, at offsets across the specimen, and keeps the one holding the
+    largest share of ``points``. Picking the best of many planes finds some excess even
+    in a structureless cloud, so the same search is run on as many ``reference`` points
+    (particle centres) drawn at random: ``localisation_index`` = best crack share / best
+    share of the random draw. About 1 when the cracks are spread like the particles;
+    clearly above 1 when they concentrate in a band.
     """
+    nan = math.nan
     if len(points) < 10:
-        return {"localisation_index": math.nan, "band_dip_deg": math.nan,
-                "band_azimuth_deg": math.nan, "band_crack_fraction": math.nan,
-                "band_particle_fraction": math.nan, "band_offset_m": math.nan}
-    best = (-1.0, 0.0, 0.0, 0.0, 0.0)
+        return {"localisation_index": nan, "band_dip_deg": nan, "band_azimuth_deg": nan,
+                "band_crack_fraction": nan, "band_particle_fraction": nan,
+                "band_null_fraction": nan, "band_offset_m": nan}
     p = points - centre
     q = reference - centre
     span = float(np.abs(q).max())
-    offsets = np.arange(-span, span + 1e-12, 0.25 * width)
-    for dip in np.radians(np.arange(30.0, 86.0, 5.0)):
-        for az in np.radians(np.arange(0.0, 180.0, 10.0)):
-            n = np.array([math.sin(dip) * math.cos(az), math.sin(dip) * math.sin(az),
-                          math.cos(dip)])
-            dp = p @ n
-            counts = np.abs(dp[None, :] - offsets[:, None]) <= 0.5 * width
-            frac = counts.mean(axis=1)
-            i = int(np.argmax(frac))
-            if frac[i] > best[0]:
-                best = (float(frac[i]), float(np.degrees(dip)), float(np.degrees(az)),
-                        float(offsets[i]), 0.0)
-    frac, dip, az, off, _ = best
-    n = np.array([math.sin(math.radians(dip)) * math.cos(math.radians(az)),
-                  math.sin(math.radians(dip)) * math.sin(math.radians(az)),
-                  math.cos(math.radians(dip))])
-    ref_frac = float((np.abs(q @ n - off) <= 0.5 * width).mean())
-    return {"localisation_index": frac / ref_frac if ref_frac > 0 else math.nan,
-            "band_dip_deg": dip, "band_azimuth_deg": az, "band_crack_fraction": frac,
-            "band_particle_fraction": ref_frac, "band_offset_m": off}
+    frac, n, dip, az, off = _best_band(p, width, span)
+    rng = np.random.default_rng(seed)
+    draw = q[rng.choice(len(q), size=min(len(p), len(q)), replace=False)]
+    null = _best_band(draw, width, span)[0]
+    return {"localisation_index": frac / null if null > 0 else nan, "band_dip_deg": dip,
+            "band_azimuth_deg": az, "band_crack_fraction": frac,
+            "band_particle_fraction": float((np.abs(q @ n - off) <= 0.5 * width).mean()),
+            "band_null_fraction": null, "band_offset_m": off}
 
 
 def analyse(curve: dict[str, np.ndarray], cracks: dict[str, np.ndarray], sim: Simulation,
@@ -523,6 +565,7 @@ def run_ucs(material: str = "sandy-loam", n_particles: int = 3000,
         "seating_stress_pa": cfg.seating_stress,
         "density_scale": cfg.density_scale,
         "gravity": False,
+        "specimen_prepared_here": specimen is None,  # else wall_s excludes the preparation
         "seed": cfg.seed,
     }
     summary.update(analyse(curve, cracks, sim, cfg))

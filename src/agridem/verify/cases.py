@@ -108,10 +108,6 @@ def _active_wall(sim: Simulation) -> np.ndarray:
     return np.nonzero((wc.keep != 0) & ((wc.cflag & F_ACTIVE) != 0))[0]
 
 
-def _active_pairs(sim: Simulation) -> np.ndarray:
-    return np.nonzero((sim.pairs.cflag & F_ACTIVE) != 0)[0]
-
-
 def _pair_index(sim: Simulation, i: int, j: int) -> int:
     c = sim.pairs
     k = np.nonzero((c.pi == min(i, j)) & (c.pj == max(i, j)))[0]
@@ -140,14 +136,15 @@ def _lattice_packing(sim: Simulation, shape=(5, 5, 4), overlap: float = 1e-3,
                      walls: bool = True) -> np.ndarray:
     """Simple-cubic lattice of slightly overlapping balls (radii +-0.5 %, jittered).
 
-    Spacing ``2 R (1 - overlap)``; the box planes touch the outer balls with the same
-    overlap. Random velocities of rms ``speed`` per component.
+    Spacing ``2 R (1 - overlap)`` (ball-ball overlaps ~``2 overlap R``); the box planes
+    overlap the outer balls by ``overlap R``. Random velocities of rms ``speed`` per
+    component.
     """
     rng = np.random.default_rng(seed)
     s = 2.0 * R * (1.0 - overlap)
     idx = np.indices(shape).reshape(3, -1).T.astype(float)
     pos = R + idx * s + rng.uniform(-0.05, 0.05, idx.shape) * overlap * R
-    rad = R * (1.0 + rng.uniform(-0.005, 0.005, len(pos))) * (1.0 + 0.0 * overlap)
+    rad = R * (1.0 + rng.uniform(-0.005, 0.005, len(pos)))
     ids = sim.add_balls(pos, rad, material, velocity=rng.normal(0.0, speed, pos.shape))
     if walls:
         hi = 2.0 * R + (np.asarray(shape) - 1) * s
@@ -339,7 +336,8 @@ def _incline_run(theta_deg: float, mu: float, locked: bool, steps: int,
         fs.append(float(np.linalg.norm(sim.wall_contacts.fs[k[0]])) if len(k) else math.nan)
     t, v, w, x, fs = map(np.array, (t, v, w, x, fs))
     h = len(t) // 2
-    return {"a": float(np.polyfit(t[h:], v[h:], 1)[0]), "wdot": float(np.polyfit(t[h:], w[h:], 1)[0]),
+    return {"a": float(np.polyfit(t[h:], v[h:], 1)[0]),
+            "wdot": float(np.polyfit(t[h:], w[h:], 1)[0]),
             "fs": float(fs[h:].mean()), "drift": float(np.ptp(x[h:])), "dt": sim.dt,
             "window": float(t[-1] - t[h])}
 
@@ -389,12 +387,12 @@ def case_incline() -> list[CaseResult]:
 
 
 # ------------------------------------------------------------------ (d) oblique impact
-def _oblique(theta_deg: float, mu: float, steps_per_tc: int = 200) -> dict:
-    """Chung & Ooi test 4 style: sphere on a plane at 3.9 m/s, incidence ``theta``
-    from the normal; linear model with ks/kn = 2/7, no dashpots, no spin before impact."""
+def _oblique(theta_deg: float, mu: float, steps_per_tc: int = 200, kn: float = 1.0e8) -> dict:
+    """Chung & Ooi test 4 style: aluminium-oxide sphere (R = 2.5 mm) on a plane at 3.9 m/s,
+    incidence ``theta`` from the normal; linear model with ks/kn = 2/7, no dashpots, no
+    spin before impact."""
     r_b, rho, v = 0.0025, 4000.0, 3.9
     m = 4.0 / 3.0 * math.pi * r_b ** 3 * rho
-    kn = 1.0e6
     tc = math.pi * math.sqrt(m / kn)
     dt = tc / steps_per_tc
     mat = Material("alox", kn, 2.0 / 7.0 * kn, mu, density=rho, local_damping=0.0)
@@ -415,34 +413,49 @@ def _oblique(theta_deg: float, mu: float, steps_per_tc: int = 200) -> dict:
     sim.run(2)
     b = sim.balls
     return {"et": float(b.vel[0, 0] / vt), "en": float(b.vel[0, 2] / vn),
-            "wR": float(abs(b.spin[0, 1]) * r_b), "vt": vt, "vn": vn, "dt_tc": dt / tc}
+            "wR": float(abs(b.spin[0, 1]) * r_b), "vt": vt, "vn": vn, "dt_tc": dt / tc,
+            "wdt": math.pi / steps_per_tc, "dmax_R": vn * math.sqrt(m / kn) / r_b}
 
 
 @case("oblique_impact")
 def case_oblique_impact() -> list[CaseResult]:
-    """Oblique impact on a plane, linear model with ks/kn = 2/7 (physics.md 10(d))."""
+    """Oblique impact on a plane, linear model with ks/kn = 2/7 (physics.md 10(d)).
+
+    The closed forms of physics.md 10(d) take the lever arm of the friction force as R.
+    The engine puts the contact point midway in the overlap (physics.md 1.1), at
+    R - delta/2 from the centre, which lowers the torque by O(delta_max/R). Stiff
+    contacts (kn = 1e8 N/m, delta_max/R = 0.25 %) keep that effect small; where it has a
+    closed form (gross sliding) it is included in the expected value.
+    """
     out = []
     mu = 0.092
-    # Contact start and end are resolved to within a step and the shear spring is
-    # integrated with the same leapfrog: first-order errors in dt/t_c (dt = t_c/200).
-    # Measured errors are < 1e-3 in e_t; the tolerance 0.5 dt/t_c (2.5e-3) is the
-    # dashpot-impact bound of physics.md 10(a), applied to the tangential impulse.
     for th in (5.0, 12.0):  # tan(theta) <= 3.5 mu (theta < 17.9 deg): no slip at all
         r = _oblique(th, mu)
-        tol = 0.5 * r["dt_tc"]
+        # The shortened lever arm shifts e_t by -0.32 delta_max/R and the spin by
+        # +0.17 delta_max/R (measured; independent of dt, which contributes < 1e-6):
+        # tolerance 0.5 delta_max/R.
+        tol = 0.5 * r["dmax_R"]
         out.append(_abs(f"oblique_impact_stick_et_{th:g}deg", 3.0 / 7.0, r["et"], tol,
-                        f"mu = {mu}, tan(theta) <= 3.5 mu: e_t = 3/7; tol = 0.5 dt/t_c"))
-        out.append(_rel(f"oblique_impact_stick_spin_{th:g}deg", 10.0 / 7.0 * r["vt"], r["wR"], 2 * tol,
-                        "|w'| R = 10/7 v_t; tol = dt/t_c (relative)"))
+                        f"mu = {mu}, tan(theta) <= 3.5 mu: e_t = 3/7; tol = 0.5 delta_max/R "
+                        "(lever arm R - delta/2)"))
+        out.append(_rel(f"oblique_impact_stick_spin_{th:g}deg", 10.0 / 7.0 * r["vt"], r["wR"],
+                        tol, "|w'| R = 10/7 v_t; tol = 0.5 delta_max/R (relative)"))
     for th in (30.0, 60.0):  # gross sliding: e_t = 1 - 2 mu / tan(theta)
         r = _oblique(th, mu)
-        tol = 0.5 * r["dt_tc"]
+        # While sliding the shear force is mu Fn in every step, so the tangential impulse
+        # is mu times the discrete normal impulse: e_t and the spin inherit only the
+        # elastic e_n error (<= 0.25 (w dt)^2, case "impact").
+        tol = 0.25 * r["wdt"] ** 2
         t = math.tan(math.radians(th))
         out.append(_abs(f"oblique_impact_slide_et_{th:g}deg", 1.0 - 2.0 * mu / t, r["et"], tol,
                         f"mu = {mu}, tan(theta) > 3.5 mu: e_t = 1 - 2 mu / tan(theta); "
-                        "tol = 0.5 dt/t_c"))
-        out.append(_rel(f"oblique_impact_slide_spin_{th:g}deg", 5.0 * mu * r["vn"], r["wR"], 2 * tol,
-                        "|w'| R = 5 mu v_n; tol = dt/t_c (relative)"))
+                        "tol = 0.25 (w dt)^2"))
+        # Spin: torque mu Fn (R - delta/2) integrated over the half sine of delta(t):
+        # |w'| R = 5 mu v_n (1 - (pi/8) delta_max/R).
+        out.append(_rel(f"oblique_impact_slide_spin_{th:g}deg",
+                        5.0 * mu * r["vn"] * (1.0 - math.pi / 8.0 * r["dmax_R"]), r["wR"], tol,
+                        "|w'| R = 5 mu v_n (1 - pi/8 delta_max/R); tol = 0.25 (w dt)^2 "
+                        "(relative)"))
     return out
 
 
@@ -477,31 +490,51 @@ def case_newton_third_law() -> list[CaseResult]:
 
 
 # ------------------------------------------------------------ (f) energy conservation
-def _energy_drift(mu: float, steps: int) -> tuple[float, float, dict]:
-    sim = _sim(_material(mu=mu))
-    _lattice_packing(sim, (5, 5, 4), overlap=1e-3, speed=0.05, seed=2)
+def _energy_drift(mu: float, speed: float, dt_factor: float, steps: int) -> tuple[float, dict]:
+    """Max of |balance| / (initial total) over a run of a compressed, undamped packing.
+
+    100 balls on a simple-cubic lattice pre-compressed between fixed walls (overlaps 1-2 %
+    of R), random velocities of rms ``speed``: the contacts stay closed (a dense packing,
+    as in physics.md 10(f)); ``dt = dt_factor sqrt(m/kn)``.
+    """
+    sim = _sim(_material(mu=mu), dt=dt_factor * math.sqrt(MASS / KN))
+    _lattice_packing(sim, (5, 5, 4), overlap=1e-2, speed=speed, seed=2)
+    sim.run(1)
+    ref = sim.energy()["reference"]
     worst = 0.0
-    total = math.nan
-    for _ in range(steps // 5000):
-        sim.run(5000)
-        e = sim.energy()
-        total = e["kinetic"] + e["strain"]
-        worst = max(worst, abs(e["balance"]) / total)
-    return worst, total, sim.energy()
+    for _ in range(steps // 1000):
+        sim.run(1000)
+        worst = max(worst, abs(sim.energy()["balance"]) / ref)
+    return worst, sim.energy()
 
 
 @case("energy_conservation")
 def case_energy_conservation() -> list[CaseResult]:
-    """Undamped dense packing: the energy balance does not drift (physics.md 10(f))."""
+    """Undamped dense packing: the energy balance does not drift (physics.md 10(f)).
+
+    ``dt = 0.05 sqrt(m/kn)`` (the automatic step of this packing is ~0.25 sqrt(m/kn)):
+    at larger steps the slip ledger's error (the friction work is booked with the mean
+    force over a step, physics.md 1.9, while leapfrog does the work with the force of
+    the step) grows like dt^2-dt^3 and reaches ~1e-3 of the total at 0.1 sqrt(m/kn).
+    """
     out = []
     steps = 100_000
-    for mu in (0.0, 0.5):
-        worst, total, e = _energy_drift(mu, steps)
-        # physics.md 10(f): leapfrog keeps a bounded fluctuation (no drift); required
-        # relative error < 1e-3 (with slip, the ledger's slip energy included).
-        out.append(_abs(f"energy_conservation_mu{mu:g}", 0.0, worst, 1e-3,
-                        f"max |balance| / (kinetic + strain) over {steps} steps, 100 balls, "
-                        f"no damping, mu = {mu}; slip = {e['slip']:.3g} J of {total:.3g} J"))
+    worst0, e0 = _energy_drift(0.0, 0.02, 0.05, steps)
+    # physics.md 10(f): leapfrog keeps a bounded fluctuation (no drift); required
+    # relative error < 1e-3 (measured ~6e-5).
+    out.append(_abs("energy_conservation_mu0", 0.0, worst0, 1e-3,
+                    f"max |balance| / E0 over {steps} steps, 100 balls, no damping, mu = 0, "
+                    f"dt = 0.05 sqrt(m/kn); kinetic {e0['kinetic'] / e0['reference']:.2g} E0"))
+    # Same physical time at twice the step: a bounded O(dt^2) fluctuation grows ~4x
+    # ("roughly 4x reduction per halving of dt"); accepted 2.5 .. 6.
+    worst1, _ = _energy_drift(0.0, 0.02, 0.1, steps // 2)
+    out.append(_abs("energy_conservation_mu0_order", 4.0, worst1 / worst0, 1.5,
+                    "error ratio dt = 0.1 vs 0.05 sqrt(m/kn) over the same time (dt^2: 4)"))
+    worst, e = _energy_drift(0.5, 0.1, 0.05, steps)
+    # With friction: E + E_slip conserved to the same tolerance (measured ~2e-4).
+    out.append(_abs("energy_conservation_mu0.5", 0.0, worst, 1e-3,
+                    f"max |balance| / E0 with mu = 0.5 (slip energy included): slip = "
+                    f"{e['slip'] / e['reference']:.2g} E0 over {steps} steps"))
     return out
 
 
@@ -540,10 +573,11 @@ def case_local_damping() -> list[CaseResult]:
     out = []
     for alpha in (0.1, 0.3, 0.5, 0.7):
         # 400 steps per period: the switch of the damping sign at each extremum is
-        # resolved to 1/400 period; 5 % relative as the issue asks (measured ~1e-3).
+        # resolved to 1/400 period (measured errors ~1e-4); the issue asks 5 %, 1 % is
+        # used.
         out.append(_rel(f"local_damping_ratio_alpha{alpha:g}",
                         math.sqrt((1.0 - alpha) / (1.0 + alpha)), _damped_oscillator(alpha),
-                        0.05, "mean ratio of successive extrema over 5 half cycles"))
+                        0.01, "mean ratio of successive extrema over 5 half cycles"))
     return out
 
 
@@ -579,22 +613,32 @@ def case_servo() -> list[CaseResult]:
     # the gain rule (alpha_s = 0.5) leave fluctuations well below that.
     return [_rel("servo_mean_stress", target, float(np.mean(stress)), 0.01,
                  f"mean lid stress over 1000 steps after 4000; {len(idx)} balls"),
-            _rel("servo_stress_spread", target, target + float(np.ptp(stress)), 0.05,
-                 "peak-to-peak stress over the window (reported as target + spread)")]
+            _abs("servo_stress_spread", 0.0, float(np.ptp(stress)) / target, 0.05,
+                 "peak-to-peak lid stress over the window / target")]
 
 
 # -------------------------------------------------------- history across a rebuild
 def _history_model() -> Simulation:
-    """Two stuck contacts with shear force: ball 1 driven tangentially over fixed ball 0,
-    ball 2 driven along a plane (both kinematic: fixed, with prescribed velocity)."""
-    sim = _sim(_material(mu=1.0), dt=1e-5)
-    sim.add_plane("floor", (0.0, 0.0, -5.0 * R), (0.0, 0.0, 1.0), "ball")
+    """Two stuck contacts with shear force, and candidates that appear in between.
+
+    All balls are kinematic (fixed, prescribed velocities). Ball 4 is driven slowly over
+    fixed ball 3 and ball 1 along the floor: two stuck contacts (ball-ball, ball-wall).
+    Ball 2 approaches ball 3, and ball 0 the side wall, from just outside the Verlet
+    margin, so that a rebuild inserts the new candidates (2, 3) and (0, side) in front of
+    the loaded contacts and shifts their indices.
+    """
+    sim = _sim(_material(mu=1.0), dt=1e-5, skin=2e-3)
+    sim.add_plane("side", (-R - 2.5e-3, 0.0, 0.5), (1.0, 0.0, 0.0), "ball")
+    sim.add_plane("floor", (0.0, 0.0, -R + 1e-5), (0.0, 0.0, 1.0), "ball")
     d = 2.0 * R - 1e-5
-    sim.add_balls([[0.0, 0.0, 0.0], [0.0, 0.0, d], [0.0, 3.0 * R, -4.0 * R - 1e-5]], R, "ball")
-    sim.fix([0, 1, 2])
-    sim.balls.vel[1] = (1e-3, 2e-4, 0.0)
-    sim.balls.vel[2] = (-5e-4, 1e-3, 0.0)
-    sim.balls.spin[2] = (0.0, 0.0, 0.3)
+    sim.add_balls([[0.0, 0.0, 0.5], [0.2, 0.0, 0.0], [0.1 - 2.0 * R - 2.5e-3, 0.0, 0.5],
+                   [0.1, 0.0, 0.5], [0.1, 0.0, 0.5 + d]], R, "ball")
+    sim.fix(np.arange(5))
+    sim.balls.vel[0] = (-1.4, 0.0, 0.0)  # toward the side wall (0.7 mm in 50 steps)
+    sim.balls.vel[1] = (1e-3, 2e-4, 0.0)  # along the floor
+    sim.balls.spin[1] = (0.0, 0.0, 0.3)
+    sim.balls.vel[2] = (1.4, 0.0, 0.0)  # toward ball 3
+    sim.balls.vel[4] = (1e-3, 2e-4, 0.0)  # over ball 3
     return sim
 
 
@@ -605,28 +649,39 @@ def case_history_rebuild() -> list[CaseResult]:
     b = _history_model()
     a.run(50)
     b.run(50)
+    k_before = _pair_index(b, 3, 4)
+    w_before = int(_active_wall(b)[0])
     b.rebuild_neighbours()
     a.run(5)
     b.run(5)
-    ka, kb = _pair_index(a, 0, 1), _pair_index(b, 0, 1)
+    ka, kb = _pair_index(a, 3, 4), _pair_index(b, 3, 4)
     wa, wb = _active_wall(a), _active_wall(b)
+    shifted = (kb != k_before) and len(wb) == 1 and (int(wb[0]) != w_before)
     same_pair = bool(np.array_equal(a.pairs.fs[ka], b.pairs.fs[kb])
                      and a.pairs.fn[ka] == b.pairs.fn[kb])
     same_wall = bool(len(wa) == len(wb) == 1
-                     and np.array_equal(a.wall_contacts.fs[wa[0]], b.wall_contacts.fs[wb[0]]))
-    same_balls = all(np.array_equal(x, y) for x, y in zip(a.balls, b.balls))
+                     and np.array_equal(a.wall_contacts.fs[wa[0]], b.wall_contacts.fs[wb[0]])
+                     and a.wall_contacts.fn[wa[0]] == b.wall_contacts.fn[wb[0]])
+    # pos_build (positions at the last build) differs by construction.
+    diff = [f for f, x, y in zip(a.balls._fields, a.balls, b.balls)
+            if f != "pos_build" and not np.array_equal(x, y)]
     fs_pair = float(np.linalg.norm(a.pairs.fs[ka]))
     fs_wall = float(np.linalg.norm(a.wall_contacts.fs[wa[0]])) if len(wa) else 0.0
+    builds = (getattr(a, "n_builds", 0), getattr(b, "n_builds", 0))
     # Bitwise: the rebuild only copies the stored state (no arithmetic).
     return [
         _abs("history_rebuild_pair_shear", 1.0, float(same_pair), 0.0,
              f"1 = ball-ball shear and normal force bitwise equal (|Fs| = {fs_pair:.3g} N)"),
         _abs("history_rebuild_wall_shear", 1.0, float(same_wall), 0.0,
-             f"1 = ball-wall shear force bitwise equal (|Fs| = {fs_wall:.3g} N)"),
-        _abs("history_rebuild_balls", 1.0, float(same_balls), 0.0,
-             "1 = all ball arrays bitwise equal"),
-        _abs("history_rebuild_has_shear", 1.0, float(fs_pair > 0.0 and fs_wall > 0.0), 0.0,
-             "1 = both contacts carry shear force"),
+             f"1 = ball-wall shear and normal force bitwise equal (|Fs| = {fs_wall:.3g} N)"),
+        _abs("history_rebuild_balls", 1.0, float(not diff), 0.0,
+             "1 = all ball arrays (but pos_build) bitwise equal"
+             + (f"; differ: {diff}" if diff else "")),
+        _abs("history_rebuild_setup", 1.0,
+             float(fs_pair > 0.0 and fs_wall > 0.0 and shifted and builds[1] == builds[0] + 1),
+             0.0, f"1 = both contacts loaded, the rebuild moved them in the lists (pair "
+             f"{k_before} -> {kb}, wall contact {w_before} -> {int(wb[0]) if len(wb) else -1}) "
+             f"and only the forced rebuild happened (builds {builds})"),
     ]
 
 
@@ -685,9 +740,11 @@ def case_rigid_rotation() -> list[CaseResult]:
 
 # ---------------------------------------------------------- checkpoint / thread identity
 def _restart_model(shape=(5, 5, 4)) -> Simulation:
-    """Settling packing with gravity, friction, damping, a servo lid and a rebuild or two."""
-    sim = _sim(_material(mu=0.5, damping=0.7), gravity=(0.0, 0.0, -G))
+    """Settling packing with gravity, friction, damping, a servo lid and a side wall
+    pushed in at 2 cm/s; a thin Verlet skin (2 % of R) makes the lists rebuild often."""
+    sim = _sim(_material(mu=0.5, damping=0.7), gravity=(0.0, 0.0, -G), skin=0.02 * R)
     _lattice_packing(sim, shape, overlap=1e-3, speed=0.2, seed=4)
+    sim.wall("x1").velocity = (-0.02, 0.0, 0.0)
     lid = sim.wall("z1")
     sim.servo(lid, 2e3, float(shape[0] * shape[1]) * (2.0 * R) ** 2, (0.0, 0.0, -1.0),
               max_speed=0.05)
@@ -718,7 +775,9 @@ def case_checkpoint_restart() -> list[CaseResult]:
                   and np.array_equal(a.pairs.fs, c.pairs.fs))
     return [
         _abs("checkpoint_restart_ball_arrays", 0.0, nbad, 0.0,
-             "number of ball arrays that differ (bitwise)" + (f": {bad}" if bad else "")),
+             f"number of ball arrays that differ (bitwise); {n} + {n} steps, "
+             f"{getattr(a, 'n_builds', 0)} neighbour builds in the reference run"
+             + (f": {bad}" if bad else "")),
         _abs("checkpoint_restart_pair_shear", 1.0, float(same_pairs), 0.0,
              "1 = contact shear forces bitwise equal"),
         _abs("checkpoint_restart_energy", a.energy()["balance"], c.energy()["balance"], 0.0,
@@ -766,81 +825,140 @@ def _grid_mesh(n: int, h: float, origin=(0.0, 0.0), z: float = 0.0,
     return verts, np.array(tris)
 
 
-def _bounce(surface: str, pos, vel, spin, steps: int, mu: float = 0.3,
-            gravity=(0.0, 0.0, 0.0), dt: float = 2e-5) -> Simulation:
+def _on_surface(surface: str, pos, vel, spin, steps: int, mu: float = 0.3,
+                gravity=(0.0, 0.0, 0.0), dt: float = 2e-5, flip: bool = True,
+                chunk: int = 1) -> tuple[Simulation, int]:
+    """A ball on the plane z = 0 or on an 8 x 8 grid mesh of it (1 cm squares).
+
+    Returns the model and the largest number of active wall contacts seen (sampled
+    every ``chunk`` steps).
+    """
     sim = _sim(_material(mu=mu), gravity=gravity, dt=dt)
     if surface == "plane":
         sim.add_plane("floor", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), "ball")
     else:
-        verts, tris = _grid_mesh(8, 0.01, origin=(-0.04, -0.04), flip_diagonals=True)
+        verts, tris = _grid_mesh(8, 0.01, origin=(-0.04, -0.04), flip_diagonals=flip)
         sim.add_mesh("floor", verts, tris, "ball")
     sim.add_balls([pos], R, "ball", velocity=[vel], spin=[spin])
-    sim.run(steps)
-    return sim
+    most = 0
+    for _ in range(steps // chunk):
+        sim.run(chunk)
+        most = max(most, len(_active_wall(sim)))
+    return sim, most
 
 
 def _rel_diff(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / max(np.abs(a).max(), 1e-300))
 
 
+def _resting_on_mesh(verts, tris, pos, fix_xy=(False, False)) -> Simulation:
+    sim = _sim(_material(mu=0.0, damping=0.7), gravity=(0.0, 0.0, -G))
+    sim.add_mesh("mesh", verts, tris, "ball")
+    sim.add_balls([pos], R, "ball")
+    sim.fix([0], translation=False, rotation=True)
+    sim.balls.fixed[0] |= (1 if fix_xy[0] else 0) | (2 if fix_xy[1] else 0)
+    sim.run(3000)
+    return sim
+
+
 @case("mesh")
-def case_mesh_vs_plane() -> list[CaseResult]:
-    """A flat triangle mesh behaves exactly like the analytic plane (physics.md 1.1, A-4)."""
+def case_mesh() -> list[CaseResult]:
+    """A flat triangle mesh behaves exactly like the analytic plane (physics.md 1.1, A-4);
+    a concave groove gives two contacts, a convex ridge one."""
     out = []
-    # Oblique bounce with spin, landing 0.3 mm from a vertex shared by 8 facets; the
-    # contact disc (radius ~2.5 mm) spans several facets and the foot point crosses
-    # facet edges during the impact.
-    pos = (0.0003, 0.0002, R + 1e-6)
-    vel = (0.4, 0.25, -1.0)
-    spin = (20.0, -30.0, 15.0)
-    p = _bounce("plane", pos, vel, spin, 120)
-    m = _bounce("mesh", pos, vel, spin, 120)
-    # Same face contact arithmetic up to where the plane point and the facet vertex
-    # enter (rounding of 1e-16 relative, amplified over ~50 contact steps): 1e-12.
-    out.append(_abs("mesh_bounce_velocity", 0.0, _rel_diff(p.balls.vel, m.balls.vel), 1e-12,
-                    "max relative difference of the rebound velocity, mesh vs plane"))
-    out.append(_abs("mesh_bounce_spin", 0.0, _rel_diff(p.balls.spin, m.balls.spin), 1e-12,
+    # Oblique impacts with spin, landing within 1.5 mm of the vertex at the origin (shared
+    # by 4 or 8 facets, or by 6 with uniform diagonals): the contact disc (radius up to
+    # 2.5 mm) spans several facets, whose edge/vertex contacts must all be dropped, and
+    # the foot point crosses facet edges during the impact.
+    rng = np.random.default_rng(7)
+    dv = ds = 0.0
+    most = 0
+    for k in range(6):
+        off = rng.uniform(-1.5e-3, 1.5e-3, 2)
+        pos = (off[0], off[1], R + 1e-6)
+        vel = (*rng.uniform(-0.5, 0.5, 2), -1.0)
+        spin = tuple(rng.uniform(-30.0, 30.0, 3))
+        p, _ = _on_surface("plane", pos, vel, spin, 120, flip=k % 2 == 0)
+        m, n = _on_surface("mesh", pos, vel, spin, 120, flip=k % 2 == 0)
+        dv = max(dv, _rel_diff(p.balls.vel, m.balls.vel))
+        ds = max(ds, _rel_diff(p.balls.spin, m.balls.spin))
+        most = max(most, n)
+    # The face contact does the same arithmetic as the plane (bitwise here, since the
+    # mesh lies at z = 0 with normal +z); 1e-12 leaves room for rounding elsewhere.
+    out.append(_abs("mesh_bounce_velocity", 0.0, dv, 1e-12,
+                    "max relative difference of the rebound velocity, mesh vs plane, 6 impacts "
+                    "near a shared vertex"))
+    out.append(_abs("mesh_bounce_spin", 0.0, ds, 1e-12,
                     "max relative difference of the rebound spin, mesh vs plane"))
+    out.append(_abs("mesh_bounce_contacts", 1.0, most, 0.0,
+                    "most active contacts of the ball with the flat mesh at any step"))
     # Rolling across facet edges: sliding start under gravity, then rolling; the stored
     # shear force is carried from facet to facet.
     pos = (-0.0349, -0.0051, R - MASS * G / KN)
     vel = (0.5, 0.12, 0.0)
-    p = _bounce("plane", pos, vel, (0.0, 0.0, 0.0), 2500, mu=0.2, gravity=(0.0, 0.0, -G),
-                dt=5e-5)
-    m = _bounce("mesh", pos, vel, (0.0, 0.0, 0.0), 2500, mu=0.2, gravity=(0.0, 0.0, -G),
-                dt=5e-5)
+    kw = dict(mu=0.2, gravity=(0.0, 0.0, -G), dt=5e-5, chunk=10)
+    p, _ = _on_surface("plane", pos, vel, (0.0, 0.0, 0.0), 2500, **kw)
+    m, n = _on_surface("mesh", pos, vel, (0.0, 0.0, 0.0), 2500, **kw)
     kp, km = _active_wall(p), _active_wall(m)
     fs_p = p.wall_contacts.fs[kp[0]] if len(kp) == 1 else np.full(3, np.nan)
     fs_m = m.wall_contacts.fs[km[0]] if len(km) == 1 else np.full(3, np.nan)
-    travelled = float(m.balls.pos[0, 0] - pos[0])
+    travelled = float(np.linalg.norm(m.balls.pos[0, :2] - pos[:2]))
     out.append(_abs("mesh_roll_position", 0.0, _rel_diff(p.balls.pos, m.balls.pos), 1e-12,
                     f"relative position difference after rolling {travelled * 1e3:.0f} mm "
-                    "over 1 cm facets"))
-    out.append(_abs("mesh_roll_spin", 0.0, _rel_diff(p.balls.spin, m.balls.spin), 1e-10,
-                    "relative spin difference (spin is the integral of the shear history)"))
-    out.append(_abs("mesh_roll_shear_force", 0.0, _rel_diff(fs_p, fs_m), 1e-8,
+                    f"over 1 cm facets (at most {n} active contact)"))
+    out.append(_abs("mesh_roll_spin", 0.0, _rel_diff(p.balls.spin, m.balls.spin), 1e-12,
+                    "relative spin difference (the spin integrates the shear history)"))
+    out.append(_abs("mesh_roll_shear_force", 0.0, _rel_diff(fs_p, fs_m), 1e-12,
                     f"relative difference of the stored shear force (|Fs| = "
                     f"{np.linalg.norm(fs_p):.3g} N); one active contact each"))
-    # Concave V-groove: two facets at +-30 deg meeting at x = 0; a ball resting in it
-    # touches both faces: two contacts, normal force m g / (2 cos 30) each.
-    sim = _sim(_material(mu=0.3, damping=0.7), gravity=(0.0, 0.0, -G))
-    t = math.tan(math.radians(30.0))
+    # Concave V-groove: two facets (two triangles each) at 30 deg meeting along x = 0; a
+    # ball resting in it touches both faces: two contacts, m g / (2 cos 30) each
+    # (frictionless, so that the static contact forces are unique). 1e-6: settled with
+    # alpha = 0.7 for 3000 steps.
+    t, c30 = math.tan(math.radians(30.0)), math.cos(math.radians(30.0))
     L = 0.05
     verts = np.array([[-L, -L, L * t], [0.0, -L, 0.0], [0.0, L, 0.0], [-L, L, L * t],
                       [L, -L, L * t], [L, L, L * t]])
     tris = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
-    sim.add_mesh("groove", verts, tris, "ball")
-    sim.add_balls([[0.0, 0.003, R / math.cos(math.radians(30.0))]], R, "ball")
-    sim.run(3000)
+    sim = _resting_on_mesh(verts, tris, (0.0, 0.003, R / c30))
     k = _active_wall(sim)
     out.append(_abs("mesh_groove_contacts", 2.0, len(k), 0.0, "active wall contacts"))
     fn = sim.wall_contacts.fn[k] if len(k) else np.array([math.nan])
-    out.append(_rel("mesh_groove_normal_force", MASS * G / (2.0 * math.cos(math.radians(30.0))),
-                    float(fn.max()), 1e-6, "largest facet normal force, m g / (2 cos 30)"))
+    out.append(_rel("mesh_groove_normal_force", MASS * G / (2.0 * c30), float(fn.max()), 1e-6,
+                    "largest facet normal force, m g / (2 cos 30)"))
+    # Convex ridge (the groove upside down) and the apex of a pyramid: one edge contact
+    # and one vertex contact carrying m g (ball held on the crest: x, y fixed as needed).
+    t20 = math.tan(math.radians(20.0))
+    ridge = np.array([[-L, -L, -L * t20], [0.0, -L, 0.0], [0.0, L, 0.0], [-L, L, -L * t20],
+                      [L, -L, -L * t20], [L, L, -L * t20]])
+    sim = _resting_on_mesh(ridge, tris, (0.0, 0.003, R), (True, False))
+    k = _active_wall(sim)
+    out.append(_abs("mesh_ridge_contacts", 1.0, len(k), 0.0, "active contacts on a convex edge"))
+    apex = np.array([[0.0, 0.0, 0.0], [L, L, -L * t20], [-L, L, -L * t20], [-L, -L, -L * t20],
+                     [L, -L, -L * t20]])
+    sim2 = _resting_on_mesh(apex, np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]]),
+                            (0.0, 0.0, R), (True, True))
+    k2 = _active_wall(sim2)
+    out.append(_abs("mesh_apex_contacts", 1.0, len(k2), 0.0,
+                    "active contacts on a convex vertex"))
+    fn = [float(s.wall_contacts.fn[kk].sum()) if len(kk) else math.nan
+          for s, kk in ((sim, k), (sim2, k2))]
+    worst = max(fn, key=lambda f: abs(f - MASS * G) if np.isfinite(f) else math.inf)
+    out.append(_rel("mesh_convex_normal_force", MASS * G, worst, 1e-6,
+                    "normal force on the ridge / apex (the worse of the two): m g"))
     return out
 
 
 # ------------------------------------------------------------------------ runner
+def _guarded(name: str, fn: Callable[[], list[CaseResult]]) -> list[CaseResult]:
+    """Run a case; an exception becomes one failed result instead of ending the suite."""
+    try:
+        return fn()
+    except Exception as exc:  # noqa: BLE001 - reported, not swallowed
+        return [CaseResult(name, math.nan, math.nan, math.nan, False,
+                           f"error: {type(exc).__name__}: {exc}")]
+
+
 def run_all(select: str | None = None, include_bonds: bool = True) -> list[CaseResult]:
     """Run the cases whose name contains ``select`` (all by default).
 
@@ -852,9 +970,9 @@ def run_all(select: str | None = None, include_bonds: bool = True) -> list[CaseR
     with threads(1):
         for name, fn in CASES.items():
             if select is None or select in name:
-                out.extend(fn())
+                out.extend(_guarded(name, fn))
             elif name in select:
-                out.extend(r for r in fn() if select in r.name)
+                out.extend(r for r in _guarded(name, fn) if select in r.name)
     if include_bonds:
         from agridem.verify.bond_cases import run_bond_cases
 

@@ -1,0 +1,99 @@
+"""Figures of the virtual laboratory tests (matplotlib, no display needed).
+
+* :func:`plot_stress_displacement`: shear stress against shear displacement, one
+  curve per normal stress (the paper's Figure 10).
+* :func:`plot_envelope`: residual strengths against normal stress with the fitted
+  Mohr-Coulomb line and, when known, the measured envelope (Figure 11).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_stress_displacement", "plot_envelope"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_stress_displacement(curves, path=None, title: str = "Ring shear test",
+                             measured=None, group: str = "normal_stress_target_pa",
+                             x: str = "displacement_m", y: str = "shear_stress_pa",
+                             window=None):
+    """Shear stress (kPa) against shear displacement (mm), one line per normal stress.
+
+    ``curves``: a DataFrame with columns ``group``, ``x``, ``y`` (SI units).
+    ``measured``: optional DataFrame of the same layout (laboratory curves, drawn
+    dashed).  ``window``: optional (lo, hi) displacement window to shade.
+    Returns the figure (saved to ``path`` when given).
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (p, df) in enumerate(curves.groupby(group, sort=True)):
+        c = colors[i % len(colors)]
+        ax.plot(df[x] * 1e3, df[y] / 1e3, color=c, lw=1.4, label=f"simulated, {p / 1e3:g} kPa")
+        if measured is not None:
+            m = measured[measured[group] == p]
+            if len(m):
+                ax.plot(m[x] * 1e3, m[y] / 1e3, color=c, lw=1.2, ls="--",
+                        label=f"measured, {p / 1e3:g} kPa")
+    if window is not None:
+        ax.axvspan(window[0] * 1e3, window[1] * 1e3, color="0.9", zorder=0,
+                   label="residual window")
+    ax.set_xlabel("Shear displacement (mm)")
+    ax.set_ylabel("Shear stress (kPa)")
+    ax.set_xlim(left=0)
+    ax.set_ylim(bottom=0)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(Path(path), dpi=130)
+        plt.close(fig)
+    return fig
+
+
+def plot_envelope(envelope, path=None, title: str = "Failure envelope",
+                  measured_phi_deg: float | None = None, measured_cohesion_pa: float = 0.0):
+    """Residual strengths and the least-squares Mohr-Coulomb line (Figure 11).
+
+    ``envelope``: a :class:`~agridem.analysis.envelope.MohrCoulomb`.  The measured
+    envelope (``measured_phi_deg``, default the envelope's own target) is drawn
+    dashed through ``measured_cohesion_pa``.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.0, 4.4))
+    s = np.asarray(envelope.normal_stress_pa)
+    t = np.asarray(envelope.shear_stress_pa)
+    smax = 1.15 * float(s.max())
+    xs = np.linspace(0.0, smax, 50)
+    ax.plot(s / 1e3, t / 1e3, "o", color="C0", label="simulated residual strength")
+    ax.plot(xs / 1e3, envelope.shear_stress(xs) / 1e3, "-", color="C0",
+            label=(f"simulated: phi = {envelope.phi_deg:.1f} deg, c = "
+                   f"{envelope.cohesion_pa / 1e3:.2f} kPa, R2 = {envelope.r2:.3f}"))
+    phi_m = measured_phi_deg if measured_phi_deg is not None else envelope.measured_phi_deg
+    if phi_m is not None:
+        ax.plot(xs / 1e3, (measured_cohesion_pa + xs * math.tan(math.radians(phi_m))) / 1e3,
+                "--", color="C3", label=f"measured: phi = {phi_m:g} deg")
+    ax.set_xlabel("Normal stress (kPa)")
+    ax.set_ylabel("Shear stress (kPa)")
+    ax.set_xlim(0, smax / 1e3)
+    ax.set_ylim(bottom=0)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(Path(path), dpi=130)
+        plt.close(fig)
+    return fig

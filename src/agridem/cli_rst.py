@@ -1,0 +1,133 @@
+"""``agridem rst``: the virtual ring shear test of the paper, end to end.
+
+:func:`rst` is a plain typer command body; the main CLI registers it
+(``app.command("rst")(rst)``).  Usage::
+
+    agridem rst --material flax --out rst_flax                  # paper size, three pressures
+    agridem rst --material flax --quick --out rst_quick         # reduced case (~minutes)
+    agridem rst --material wheat --mu 0.05 --pressures 25e3,50e3 --workers 2
+
+Outputs in ``--out``: summary.json, one CSV per pressure, stress_displacement.png,
+envelope.png, manifest.json (and ParaView files under vtk/ with ``--vtk``).
+Bad options print one line naming the option and exit with code 2.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from agridem.errors import ConfigError
+
+__all__ = ["rst", "parse_pressures"]
+
+
+def parse_pressures(text: str) -> tuple[float, ...]:
+    """``"12.5e3,25e3,50e3"`` -> (12500.0, 25000.0, 50000.0); a ``kPa`` suffix is accepted."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        scale = 1.0
+        if part.lower().endswith("kpa"):
+            part, scale = part[:-3].strip(), 1e3
+        elif part.lower().endswith("pa"):
+            part = part[:-2].strip()
+        try:
+            value = float(part) * scale
+        except ValueError:
+            raise ConfigError(f"--pressures: {part!r} is not a number (give Pa, e.g. "
+                              "12.5e3,25e3,50e3)") from None
+        if not value > 0:
+            raise ConfigError(f"--pressures: {value} must be > 0 Pa")
+        out.append(value)
+    if not out:
+        raise ConfigError("--pressures must list at least one normal stress (Pa)")
+    return tuple(out)
+
+
+def rst(
+    material: str = typer.Option("flax", "--material", help="Crop residue of the paper "
+                                 "(flax, canola, corn, oats, wheat): Table 6 microparameters, "
+                                 "Table 1 measured angle."),
+    k: Optional[float] = typer.Option(None, "--k", help="Particle stiffness kn = ks (N/m); "
+                                      "default Table 6."),
+    mu: Optional[float] = typer.Option(None, "--mu", help="Particle friction; default Table 6."),
+    pressures: str = typer.Option("12.5e3,25e3,50e3", "--pressures",
+                                  help="Normal stresses (Pa), comma separated."),
+    particles: Optional[int] = typer.Option(None, "--particles", help="Number of spheres "
+                                            "(default 9680; 1210 with --quick)."),
+    diameter: Optional[float] = typer.Option(None, "--diameter", help="Sphere diameter (m); "
+                                             "default 2e-3 (4e-3 with --quick)."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the specimen generation."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Processes (one pressure "
+                                          "each); default one per pressure, at most one per core."),
+    out: Path = typer.Option(Path("rst_out"), "--out", help="Output directory."),
+    quick: bool = typer.Option(False, "--quick", help="Reduced case: 1,210 spheres of 4 mm, "
+                               "40 mm of shear, residual over 20-40 mm."),
+    displacement: Optional[float] = typer.Option(None, "--displacement",
+                                                 help="Shear displacement (m); default 0.1."),
+    shear_speed: Optional[float] = typer.Option(None, "--shear-speed", help="Shear speed at the "
+                                                "mean radius (m/s); default from the inertial "
+                                                "number target (warns above 1e-3)."),
+    inertial_number: Optional[float] = typer.Option(None, "--inertial-number",
+                                                    help="Target inertial number (default 9e-4)."),
+    bulk_density: Optional[float] = typer.Option(None, "--bulk-density", help="Bulk density of "
+                                                 "the deposited specimen (kg/m^3), default 220."),
+    particle_density: Optional[float] = typer.Option(None, "--particle-density",
+                                                     help="Particle density (kg/m^3); default "
+                                                     "derived from the bulk density."),
+    vtk: bool = typer.Option(False, "--vtk", help="Write ParaView snapshots (out/vtk/)."),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Where prepared specimens "
+                                             "are kept (default $AGRIDEM_CACHE/specimens or "
+                                             "~/.cache/agridem/specimens)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+) -> None:
+    """Virtual ring shear test (paper 3.1, 4.1): residual strength and friction angle."""
+    from agridem.lab.ring_shear import RingShearConfig, quick_config, run_ring_shear
+
+    overrides = {"material": material, "k": k, "mu": mu,
+                 "pressures": parse_pressures(pressures), "seed": seed}
+    optional = {"n_particles": particles, "diameter": diameter,
+                "shear_displacement": displacement, "shear_speed": shear_speed,
+                "inertial_number_target": inertial_number, "bulk_density": bulk_density,
+                "particle_density": particle_density}
+    overrides.update({key: v for key, v in optional.items() if v is not None})
+    if displacement is not None:
+        lo, hi = (0.020, 0.040) if quick else (0.060, 0.100)
+        if displacement < hi:
+            # Keep the paper's proportions: the residual window is the last 40 %.
+            lo, hi = 0.6 * displacement, displacement
+        overrides["residual_window"] = (lo, hi)
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers = {workers} must be >= 1")
+    cfg = quick_config(**overrides) if quick else RingShearConfig(**overrides)
+    typer.echo(f"ring shear test: {cfg.material}, {cfg.n_particles} spheres of "
+               f"{cfg.diameter * 1e3:g} mm, normal stresses "
+               f"{', '.join(f'{p / 1e3:g}' for p in cfg.pressures)} kPa"
+               + (" (quick case)" if quick else ""))
+    res = run_ring_shear(cfg, out=out, workers=workers, cache_dir=cache_dir, progress=progress,
+                         log=typer.echo, vtk=vtk)
+    s = res.summary
+    typer.echo(f"k = {s['k']:g} N/m, mu = {s['mu']:g}, particle density "
+               f"{s['particle_density']:.1f} kg/m^3")
+    for p, t, sd, i in zip(s["normal_stress_pa"], s["residual_shear_stress_pa"],
+                           s["residual_shear_stress_std_pa"], s["inertial_number_per_run"]):
+        typer.echo(f"  sigma = {p / 1e3:6.2f} kPa   residual tau = {t / 1e3:7.3f} "
+                   f"+- {sd / 1e3:.3f} kPa   I_max = {i:.2g}")
+    if s["phi_deg"] is not None:
+        line = (f"phi = {s['phi_deg']:.2f} deg, c = {s['cohesion_pa'] / 1e3:.3f} kPa, "
+                f"R2 = {s['r2']:.4f}")
+        if s["measured_phi_deg"] is not None:
+            line += (f"; measured {s['measured_phi_deg']:g} deg, relative error "
+                     f"{s['relative_error_pct']:.2f} %")
+        typer.echo(line)
+    typer.echo(f"wall time {s['wall_s']:.0f} s; results in {out}")
+    for w in s.get("warnings", []):
+        typer.echo(f"warning: {w}", err=True)
+    if not (out / "summary.json").is_file():  # pragma: no cover - write_outputs failed silently
+        raise ConfigError(f"--out = {out}: summary.json was not written")
+    json.loads((out / "summary.json").read_text())
