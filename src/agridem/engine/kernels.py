@@ -252,6 +252,28 @@ def _resolve_facets(WC, Wl, props, mat, b0, b1, radius):
         WC.keep[a] = 0
 
 
+@njit(cache=True, inline="always")
+def _damped_kick(f, v, alpha, inv_m, dt, fixed):
+    """One degree of freedom: local damping (physics.md 3.1), then the leapfrog kick.
+
+    The damping sign comes from the mid-step velocity estimate (A-11). Returns the
+    acceleration, the new half-step velocity and the energy the damping took.
+    A fixed degree of freedom keeps its velocity, and no damping acts on it.
+    """
+    if fixed:
+        return 0.0, v, 0.0
+    fdamp = 0.0
+    if alpha > 0.0:
+        vm = v + 0.5 * dt * f * inv_m
+        if vm > 0.0:
+            fdamp = -alpha * abs(f)
+        elif vm < 0.0:
+            fdamp = alpha * abs(f)
+    acc = (f + fdamp) * inv_m
+    vn = v + dt * acc
+    return acc, vn, -fdamp * 0.5 * (v + vn) * dt
+
+
 @njit(cache=True, parallel=True)
 def advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max):
     """Gather forces, compute wall contacts, damp, kick and drift every ball.
@@ -449,52 +471,23 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
         b_torque[i, 0] = tx
         b_torque[i, 1] = ty
         b_torque[i, 2] = tz
-        # Local damping (physics.md 3.1, sign from the mid-step velocity, A-11), kick, drift.
+        # Local damping, kick, drift.
         alpha = b_damping[i]
         im = b_inv_mass[i]
         ii = b_inv_inertia[i]
         fixed = b_fixed[i]
         ed = 0.0
         for d in range(3):
-            f = b_force[i, d]
-            v = b_vel[i, d]
-            if alpha > 0.0:
-                vm = v + 0.5 * dt * f * im
-                if vm > 0.0:
-                    fdamp = -alpha * abs(f)
-                elif vm < 0.0:
-                    fdamp = alpha * abs(f)
-                else:
-                    fdamp = 0.0
-            else:
-                fdamp = 0.0
-            acc = (f + fdamp) * im
-            if fixed & (1 << d):
-                acc = 0.0
-            vn = v + dt * acc
-            ed -= fdamp * 0.5 * (v + vn) * dt
+            acc, vn, e = _damped_kick(b_force[i, d], b_vel[i, d], alpha, im, dt,
+                                      (fixed & (1 << d)) != 0)
             b_accel[i, d] = acc
             b_vel[i, d] = vn
             b_pos[i, d] += dt * vn
-            t = b_torque[i, d]
-            s = b_spin[i, d]
-            if alpha > 0.0:
-                sm = s + 0.5 * dt * t * ii
-                if sm > 0.0:
-                    tdamp = -alpha * abs(t)
-                elif sm < 0.0:
-                    tdamp = alpha * abs(t)
-                else:
-                    tdamp = 0.0
-            else:
-                tdamp = 0.0
-            aa = (t + tdamp) * ii
-            if fixed & (8 << d):
-                aa = 0.0
-            sn = s + dt * aa
-            ed -= tdamp * 0.5 * (s + sn) * dt
+            aa, sn, e2 = _damped_kick(b_torque[i, d], b_spin[i, d], alpha, ii, dt,
+                                      (fixed & (8 << d)) != 0)
             b_ang_accel[i, d] = aa
             b_spin[i, d] = sn
+            ed += e + e2
         b_e_damp[i] += ed
         ex = b_pos[i, 0] - b_pos_build[i, 0]
         ey = b_pos[i, 1] - b_pos_build[i, 1]

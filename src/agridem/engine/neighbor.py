@@ -185,14 +185,8 @@ def _merge_pair_rows_range(old, new, dropped, r0, r1):
             while b < b1 and new.pj[b] < ja:
                 b += 1
             if b < b1 and new.pj[b] == ja:
-                _copy_row(new.fs, b, old.fs, a)
-                new.fn[b] = old.fn[a]
-                _copy_row(new.nold, b, old.nold, a)
-                new.cflag[b] = old.cflag[a]
-                _copy_row(new.force, b, old.force, a)
+                _copy_linear_state(new, b, old, a)
                 _copy_row(new.arm, b, old.arm, a)
-                new.e_slip[b] = old.e_slip[a]
-                new.e_dash[b] = old.e_dash[a]
                 if bonds_old and bonds_new:
                     new.bstate[b] = old.bstate[a]
                     new.fbn[b] = old.fbn[a]
@@ -222,6 +216,18 @@ def _copy_row(dst, b, src, a):
     """dst[b, :] = src[a, :] without building slice views (they are slow in numba)."""
     for d in range(dst.shape[1]):
         dst[b, d] = src[a, d]
+
+
+@njit(cache=True, inline="always")
+def _copy_linear_state(new, b, old, a):
+    """History of the linear part, shared by ball-ball and ball-wall tables."""
+    _copy_row(new.fs, b, old.fs, a)
+    new.fn[b] = old.fn[a]
+    _copy_row(new.nold, b, old.nold, a)
+    new.cflag[b] = old.cflag[a]
+    _copy_row(new.force, b, old.force, a)
+    new.e_slip[b] = old.e_slip[a]
+    new.e_dash[b] = old.e_dash[a]
 
 
 @njit(cache=True)
@@ -421,15 +427,9 @@ def _merge_wall_rows_range(old, new, dropped, r0, r1):
             while b < b1 and new.piece[b] < pa:
                 b += 1
             if b < b1 and new.piece[b] == pa:
-                _copy_row(new.fs, b, old.fs, a)
-                new.fn[b] = old.fn[a]
-                _copy_row(new.nold, b, old.nold, a)
-                new.cflag[b] = old.cflag[a]
-                _copy_row(new.force, b, old.force, a)
+                _copy_linear_state(new, b, old, a)
                 new.arm[b] = old.arm[a]
                 _copy_row(new.point, b, old.point, a)
-                new.e_slip[b] = old.e_slip[a]
-                new.e_dash[b] = old.e_dash[a]
                 new.e_work[b] = old.e_work[a]
                 new.keep[b] = old.keep[a]
             else:
