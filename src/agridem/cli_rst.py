@@ -67,7 +67,7 @@ def rst(
                                           "each); default one per pressure, at most one per core."),
     out: Path = typer.Option(Path("rst_out"), "--out", help="Output directory."),
     quick: bool = typer.Option(False, "--quick", help="Reduced case: 1,210 spheres of 4 mm, "
-                               "40 mm of shear, residual over 20-40 mm."),
+                               "30 mm of shear, residual over 15-30 mm."),
     displacement: Optional[float] = typer.Option(None, "--displacement",
                                                  help="Shear displacement (m); default 0.1."),
     shear_speed: Optional[float] = typer.Option(None, "--shear-speed", help="Shear speed at the "
@@ -97,7 +97,9 @@ def rst(
                 "particle_density": particle_density}
     overrides.update({key: v for key, v in optional.items() if v is not None})
     if displacement is not None:
-        lo, hi = (0.020, 0.040) if quick else (0.060, 0.100)
+        from agridem.lab.ring_shear import QUICK
+
+        lo, hi = QUICK["residual_window"] if quick else (0.060, 0.100)
         if displacement < hi:
             # Keep the paper's proportions: the residual window is the last 40 %.
             lo, hi = 0.6 * displacement, displacement

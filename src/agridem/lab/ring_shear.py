@@ -112,14 +112,18 @@ class RingShearConfig:
         pitch (the rest is flat).  Defaults for the 2 mm spheres: 36 ridges
         (pitch 10 degrees = 6.1 / 7.4 / 8.7 mm at the inner / mean / outer
         radius, i.e. about 3-4 particle diameters, so that one or two particles
-        sit in each trough), 1 mm high (half a diameter: the trough holds a
-        particle below the crest line, deep enough to lock the first layer
-        without removing much specimen height), width fraction 0.5 (flanks of
-        about 28 degrees at the mean radius, so a particle in the trough is
-        pushed by a flank rather than sliding over the crest).  Friction 1 on
-        the platens (applied to particle-platen contacts as a pair property;
-        PFC's minimum rule would lower it to the particle's mu), 0 on the
-        cylinders.  ``test_rst.py`` checks that the particle layers next to the
+        sit in each trough), one particle diameter high (2 mm: the particle
+        layer next to a platen sits wholly below the crest line, where the
+        flanks push it), width fraction 0.5 (flanks at about 47 degrees at the
+        mean radius).  A ridge height of half a diameter was tried first: the
+        bottom platen, whose troughs fill during deposition, held its layer,
+        but the top platen, pressed onto the free surface, let about 30 % of
+        the relative rotation slip between it and the top layer; with one
+        diameter the slips at both platens are ~3 % and ~10 % and the shear band
+        forms inside the specimen (docs/ring_shear.md).  Friction 1 on the
+        platens (applied to particle-platen contacts as a pair property; PFC's
+        minimum rule would lower it to the particle's mu), 0 on the cylinders.
+        ``test_rst.py`` checks that the particle layers next to the
         platens follow them (no gross slip).
 
     Specimen (4.1.2)
@@ -167,7 +171,7 @@ class RingShearConfig:
     r_inner: float = 0.035
     r_outer: float = 0.050
     n_ridges: int = 36
-    ridge_height: float = 1.0e-3
+    ridge_height: float = 2.0e-3
     ridge_width_fraction: float = 0.5
     ridge_profile: str = "triangular"
     ridge_radial_bands: int = 3
@@ -352,16 +356,18 @@ def quick_config(**overrides) -> RingShearConfig:
 
 #: The quick case: 4 mm spheres (1,210 of them fill the same specimen volume as
 #: 9,680 spheres of 2 mm), serrations scaled with the particle size (18 ridges,
-#: 2 mm high), sheared to 40 mm with the residual window at 20-40 mm.
+#: 4 mm high), sheared to 30 mm with the residual window at 15-30 mm (the
+#: residual state is reached after about 5 mm with these particles).  Same
+#: vessel, procedure and inertial-number limit as the paper-size test.
 QUICK: dict[str, Any] = dict(
     n_particles=1210,
     diameter=4.0e-3,
     n_ridges=18,
-    ridge_height=2.0e-3,
+    ridge_height=4.0e-3,
     ridge_radial_bands=2,
-    shear_displacement=0.040,
-    residual_window=(0.020, 0.040),
-    record_interval=1.0e-3,
+    shear_displacement=0.030,
+    residual_window=(0.015, 0.030),
+    record_interval=0.5e-3,
     settle_window=1000,
 )
 
@@ -597,10 +603,16 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
 class _Sampler:
     """Accumulates platen loads every ``sample_every`` steps (window means for the records)."""
 
-    def __init__(self, cfg: RingShearConfig, walls: dict, shear_dir: np.ndarray):
+    def __init__(self, cfg: RingShearConfig, walls: dict, shear_dir: np.ndarray,
+                 target: float | None = None):
         self.cfg = cfg
         self.walls = walls
         self.shear_dir = shear_dir
+        self.target = target
+        # Sample-level servo statistics over the whole stage (relative deviations).
+        self.dev_max = 0.0
+        self.dev_sq = 0.0
+        self.dev_n = 0
         self.reset()
 
     def reset(self) -> None:
@@ -618,7 +630,13 @@ class _Sampler:
         t_bot = -float(np.dot(bottom.torque(), self.shear_dir))
         self.tau += cfg.torque_factor * t_top
         self.tau_bottom += cfg.torque_factor * t_bot
-        self.sigma += float(top.force[2]) / cfg.area
+        sig = float(top.force[2]) / cfg.area
+        self.sigma += sig
+        if self.target:
+            dev = sig / self.target - 1.0
+            self.dev_max = max(self.dev_max, abs(dev))
+            self.dev_sq += dev * dev
+            self.dev_n += 1
         self.sigma_bottom += -float(bottom.force[2]) / cfg.area
         self.n += 1
 
@@ -729,7 +747,7 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
     for name in ("bottom", "inner", "outer"):
         walls[name].spin = omega * shear_dir
     walls["top"].spin = (0.0, 0.0, 0.0)
-    sampler = _Sampler(cfg, walls, shear_dir)
+    sampler = _Sampler(cfg, walls, shear_dir, stress)
     cb = sim.every(cfg.sample_every, sampler, name="rst-shear")
     z_bottom = float(walls["bottom"].center[2])
     t0 = sim.time
@@ -798,7 +816,9 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
     profile, slip = _rotation_profile(sim, cfg, walls, omega, dtheta, profile_start)
     return {"records": records, "omega_rad_s": omega, "shear_speed_m_s": omega * cfg.r_mean,
             "inertial_number_planned": i_planned, "inertial_number_max": i_max,
-            "shear_steps": sim.step - step0, "profile": profile, **slip, "notes": notes}
+            "shear_steps": sim.step - step0, "profile": profile, **slip, "notes": notes,
+            "servo_sample_max_deviation": sampler.dev_max,
+            "servo_sample_rms_deviation": math.sqrt(sampler.dev_sq / max(sampler.dev_n, 1))}
 
 
 def _rotation_profile(sim, cfg, walls, omega, dtheta, start) -> tuple[dict, dict]:
@@ -1111,6 +1131,7 @@ def _summary(cfg, runs, envelope, spec_info, wall_s, workers, threads) -> dict:
         "inertial_number_limit": cfg.inertial_number_limit,
         "shear_speed_m_s": [r.info["shear_speed_m_s"] for r in runs],
         "servo_max_deviation": [r.info["servo_max_deviation"] for r in runs],
+        "servo_sample_rms_deviation": [r.info["servo_sample_rms_deviation"] for r in runs],
         "bottom_slip": [r.info.get("bottom_slip") for r in runs],
         "top_slip": [r.info.get("top_slip") for r in runs],
         "max_interior_jump": [r.info.get("max_interior_jump") for r in runs],
