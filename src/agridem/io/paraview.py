@@ -35,10 +35,6 @@ class ParaViewOutput:
             self.writer.write_walls(s.step, s.time, meshes,
                                     wall_data={"wall_force": s.walls.force.copy()})
         if s.uses_bonds:
-            from agridem.engine.pbond import BONDED
-
-            c = s.pairs
-            sel = np.nonzero(c.bstate == BONDED)[0]
-            seg = np.column_stack([c.pi[sel], c.pj[sel]]).astype(np.int64)
-            self.writer.write_lines(s.step, s.time, "bonds", b.pos, seg,
-                                    {"bond_normal_force": c.fbn[sel].copy()})
+            points, segments, normal_force = s.bond_lines()
+            self.writer.write_lines(s.step, s.time, "bonds", points, segments,
+                                    {"bond_normal_force": normal_force})
