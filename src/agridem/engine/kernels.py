@@ -36,6 +36,7 @@ from agridem.engine.pbond import BONDED, bond_law
 # non-finite checks stay, and every pair and ball runs the same code whatever
 # the thread count, so results stay bitwise reproducible.
 FAST = {"contract", "arcp"}
+SERIAL_BELOW = 500  # balls; smaller models run the cycle on one thread
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 
 
@@ -51,6 +52,14 @@ def pair_forces(B, C, props, dt):
     """
     m = C.pi.shape[0]
     for c in prange((m + PAIR_CHUNK - 1) // PAIR_CHUNK):
+        _pair_chunk(B, C, props, dt, c * PAIR_CHUNK, min(m, (c + 1) * PAIR_CHUNK))
+
+
+@njit(cache=True)
+def pair_forces_serial(B, C, props, dt):
+    """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
+    m = C.pi.shape[0]
+    for c in range((m + PAIR_CHUNK - 1) // PAIR_CHUNK):
         _pair_chunk(B, C, props, dt, c * PAIR_CHUNK, min(m, (c + 1) * PAIR_CHUNK))
 
 
@@ -283,6 +292,14 @@ def advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max):
     """
     n = B.pos.shape[0]
     for c in prange((n + CHUNK - 1) // CHUNK):
+        _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c)
+
+
+@njit(cache=True)
+def advance_balls_serial(B, C, WC, Wl, props, gravity, dt, chunk_max):
+    """:func:`advance_balls` on the calling thread."""
+    n = B.pos.shape[0]
+    for c in range((n + CHUNK - 1) // CHUNK):
         _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c)
 
 
@@ -662,9 +679,16 @@ def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_d
     since the last build between calls.
     """
     nchunks = chunk_max.shape[0]
+    # Thread dispatch costs more than the work for small models (and far more on
+    # an oversubscribed machine); results are identical either way.
+    serial = B.pos.shape[0] < SERIAL_BELOW
     for s in range(nsteps):
-        pair_forces(B, C, props, dt)
-        advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max)
+        if serial:
+            pair_forces_serial(B, C, props, dt)
+            advance_balls_serial(B, C, WC, Wl, props, gravity, dt, chunk_max)
+        else:
+            pair_forces(B, C, props, dt)
+            advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw
