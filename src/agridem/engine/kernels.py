@@ -156,6 +156,32 @@ def _pair_chunk(B, C, props, dt, k0, k1):
 
 
 @njit(cache=True, inline="always")
+def _pair_load(force, arm, nold, mbt, mbb, bstate, has_moment, k, end):
+    """Load of pair ``k`` in the form both ends accumulate: end1 subtracts it, end2 adds it.
+
+    Force: the force on end2, F. Torque: end1 gets -ai (n x F) - Mb and end2
+    gets -aj (n x F) + Mb (Mb the bond moment on end2), hence the sign flip of
+    the force term for ``end == 1``.
+    """
+    gx = force[k, 0]
+    gy = force[k, 1]
+    gz = force[k, 2]
+    a = arm[k, end]
+    nx = nold[k, 0]
+    ny = nold[k, 1]
+    nz = nold[k, 2]
+    sgn = 1.0 if end == 0 else -1.0
+    tx = sgn * a * (ny * gz - nz * gy)
+    ty = sgn * a * (nz * gx - nx * gz)
+    tz = sgn * a * (nx * gy - ny * gx)
+    if has_moment and bstate[k] == BONDED:
+        tx += mbt[k] * nx + mbb[k, 0]
+        ty += mbt[k] * ny + mbb[k, 1]
+        tz += mbt[k] * nz + mbb[k, 2]
+    return gx, gy, gz, tx, ty, tz
+
+
+@njit(cache=True, inline="always")
 def _wall_point_velocity(Wl, w, x, y, z):
     cx = x - Wl.center[w, 0]
     cy = y - Wl.center[w, 1]
@@ -362,45 +388,25 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
         tx = 0.0
         ty = 0.0
         tz = 0.0
-        # Pairs where i is end1: force -F at arm ai along +n.
+        # Pairs where i is end1 (force -F, arm ai along +n), then end2 (+F, arm aj along -n).
         for k in range(c_row_ptr[i], c_row_ptr[i + 1]):
-            gx = c_force[k, 0]
-            gy = c_force[k, 1]
-            gz = c_force[k, 2]
-            a = c_arm[k, 0]
-            nx = c_nold[k, 0]
-            ny = c_nold[k, 1]
-            nz = c_nold[k, 2]
-            fx -= gx
-            fy -= gy
-            fz -= gz
-            tx -= a * (ny * gz - nz * gy)
-            ty -= a * (nz * gx - nx * gz)
-            tz -= a * (nx * gy - ny * gx)
-            if has_moment and c_bstate[k] == BONDED:
-                tx -= c_mbt[k] * nx + c_mbb[k, 0]
-                ty -= c_mbt[k] * ny + c_mbb[k, 1]
-                tz -= c_mbt[k] * nz + c_mbb[k, 2]
-        # Pairs where i is end2: force +F at arm aj along -n.
+            dfx, dfy, dfz, dtx, dty, dtz = _pair_load(c_force, c_arm, c_nold, c_mbt, c_mbb,
+                                                      c_bstate, has_moment, k, 0)
+            fx -= dfx
+            fy -= dfy
+            fz -= dfz
+            tx -= dtx
+            ty -= dty
+            tz -= dtz
         for q in range(c_col_ptr[i], c_col_ptr[i + 1]):
-            k = c_col_idx[q]
-            gx = c_force[k, 0]
-            gy = c_force[k, 1]
-            gz = c_force[k, 2]
-            a = c_arm[k, 1]
-            nx = c_nold[k, 0]
-            ny = c_nold[k, 1]
-            nz = c_nold[k, 2]
-            fx += gx
-            fy += gy
-            fz += gz
-            tx -= a * (ny * gz - nz * gy)
-            ty -= a * (nz * gx - nx * gz)
-            tz -= a * (nx * gy - ny * gx)
-            if has_moment and c_bstate[k] == BONDED:
-                tx += c_mbt[k] * nx + c_mbb[k, 0]
-                ty += c_mbt[k] * ny + c_mbb[k, 1]
-                tz += c_mbt[k] * nz + c_mbb[k, 2]
+            dfx, dfy, dfz, dtx, dty, dtz = _pair_load(c_force, c_arm, c_nold, c_mbt, c_mbb,
+                                                      c_bstate, has_moment, c_col_idx[q], 1)
+            fx += dfx
+            fy += dfy
+            fz += dfz
+            tx += dtx
+            ty += dty
+            tz += dtz
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]

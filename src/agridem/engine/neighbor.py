@@ -85,6 +85,18 @@ def _is_candidate(pos, radius, i, j, margin):
     return dx * dx + dy * dy + dz * dz < reach * reach
 
 
+@njit(cache=True, inline="always")
+def _sort_row(a, lo, hi):
+    """Insertion sort of a[lo:hi]: rows are short and nearly sorted already."""
+    for q in range(lo + 1, hi):
+        v = a[q]
+        b = q - 1
+        while b >= lo and a[b] > v:
+            a[b + 1] = a[b]
+            b -= 1
+        a[b + 1] = v
+
+
 @njit(cache=True, parallel=True)
 def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old, row_ptr,
                pj):
@@ -136,14 +148,7 @@ def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, m
                         pj[base + cnt] = j
                     cnt += 1
         if fill:
-            # Insertion sort: rows are short and nearly sorted by cell order.
-            for a in range(base + 1, base + cnt):
-                v = pj[a]
-                b = a - 1
-                while b >= base and pj[b] > v:
-                    pj[b + 1] = pj[b]
-                    b -= 1
-                pj[b + 1] = v
+            _sort_row(pj, base, base + cnt)
         counts[i] = cnt
 
 
@@ -389,13 +394,7 @@ def _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, 
                             piece[base + cnt] = p
                         cnt += 1
         if fill:
-            for a in range(base + 1, base + cnt):
-                v = piece[a]
-                b = a - 1
-                while b >= base and piece[b] > v:
-                    piece[b + 1] = piece[b]
-                    b -= 1
-                piece[b + 1] = v
+            _sort_row(piece, base, base + cnt)
         counts[i] = cnt
 
 
