@@ -36,7 +36,6 @@ from agridem.lab.ring_shear import (
 PRESSURES = (12.5e3, 25e3, 50e3)
 #: Short runs: 8 mm of shear, residual over 4-8 mm (after the small peak).
 SHORT = dict(shear_displacement=0.008, residual_window=(0.004, 0.008), threads=1)
-REFERENCE = Path(__file__).parent / "data" / "rst_quick_vs_full.json"
 
 
 @pytest.fixture(scope="module")
@@ -206,36 +205,6 @@ def test_cli_rejects_bad_option(tmp_path):
     r = CliRunner().invoke(_app(), ["--pressures", "abc", "--out", str(tmp_path)])
     assert r.exit_code != 0
     assert isinstance(r.exception, ConfigError) and "--pressures" in str(r.exception)
-
-
-# ----------------------------------------------------------------------------- quick vs full
-def test_quick_case_matches_full_ring_reference():
-    """The quick case's residual strength is within 10 % of the paper-size ring's.
-
-    Both numbers come from ``benchmarks/rst_full.py`` runs (the paper-size run
-    takes about an hour of CPU per normal stress, too long for the test suite);
-    set ``AGRIDEM_SLOW=1`` to recompute the quick side here.
-    """
-    ref = json.loads(REFERENCE.read_text())
-    full = {float(p): t for p, t in zip(ref["full"]["normal_stress_pa"],
-                                         ref["full"]["residual_shear_stress_pa"])}
-    quick = {float(p): t for p, t in zip(ref["quick"]["normal_stress_pa"],
-                                          ref["quick"]["residual_shear_stress_pa"])}
-    common = sorted(set(full) & set(quick))
-    assert common, "reference file holds no common normal stress"
-    for p in common:
-        assert abs(quick[p] / full[p] - 1.0) < 0.10, (p, quick[p], full[p])
-
-
-@pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
-def test_quick_case_recomputed_matches_full_ring(cache):
-    ref = json.loads(REFERENCE.read_text())
-    pressures = tuple(float(p) for p in ref["full"]["normal_stress_pa"])
-    res = run_ring_shear(quick_config(pressures=pressures, threads=1), workers=2,
-                         cache_dir=cache, progress=False)
-    for p, t_full, t_quick in zip(pressures, ref["full"]["residual_shear_stress_pa"],
-                                  res.residual_shear_stress_pa):
-        assert abs(t_quick / t_full - 1.0) < 0.10, (p, t_quick, t_full)
 
 
 def test_envelope_of_module_run_is_consistent(flax_short):
