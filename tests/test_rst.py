@@ -95,8 +95,8 @@ def test_inertial_number_below_limit(flax_short):
 def test_phi_rises_with_particle_friction(cache):
     phis = []
     for mu in (0.0, 0.1, 0.4):
-        cfg = quick_config(mu=mu, pressures=(25e3, 50e3), shear_displacement=0.006,
-                           residual_window=(0.003, 0.006), threads=1)
+        cfg = quick_config(mu=mu, pressures=(25e3, 50e3), shear_displacement=0.005,
+                           residual_window=(0.0025, 0.005), threads=1)
         res = run_ring_shear(cfg, workers=2, cache_dir=cache, progress=False)
         phis.append(res.phi_deg)
     assert phis[0] < phis[1] < phis[2], phis
@@ -190,13 +190,16 @@ def _app() -> typer.Typer:
 def test_cli_runs_and_reports(cache, tmp_path):
     out = tmp_path / "cli"
     r = CliRunner().invoke(_app(), [
-        "--material", "flax", "--quick", "--pressures", "25e3,50e3", "--displacement", "0.003",
-        "--workers", "1", "--out", str(out), "--cache-dir", str(cache), "--no-progress",
-        "--mu", "0.3"])
+        "--material", "flax", "--quick", "--pressures", "25e3,50e3", "--displacement", "0.002",
+        "--workers", "1", "--threads", "1", "--out", str(out), "--cache-dir", str(cache),
+        "--no-progress", "--mu", "0.3", "--vtk"])
     assert r.exit_code == 0, r.output
     assert "phi =" in r.output
     s = json.loads((out / "summary.json").read_text())
-    assert s["mu"] == 0.3 and s["quick"] and s["residual_window_m"] == [0.0018, 0.003]
+    assert s["mu"] == 0.3 and s["quick"]
+    assert s["residual_window_m"] == pytest.approx([0.0012, 0.002])
+    pvd = sorted((out / "vtk").glob("*/rst_particles.pvd"))
+    assert len(pvd) == 2, list((out / "vtk").glob("*"))
 
 
 def test_cli_rejects_bad_option(tmp_path):

@@ -67,7 +67,7 @@ def rst(
                                           "each); default one per pressure, at most one per core."),
     out: Path = typer.Option(Path("rst_out"), "--out", help="Output directory."),
     quick: bool = typer.Option(False, "--quick", help="Reduced case: 1,210 spheres of 4 mm, "
-                               "30 mm of shear, residual over 15-30 mm."),
+                               "20 mm of shear, residual over 10-20 mm."),
     displacement: Optional[float] = typer.Option(None, "--displacement",
                                                  help="Shear displacement (m); default 0.1."),
     shear_speed: Optional[float] = typer.Option(None, "--shear-speed", help="Shear speed at the "
@@ -80,6 +80,8 @@ def rst(
     particle_density: Optional[float] = typer.Option(None, "--particle-density",
                                                      help="Particle density (kg/m^3); default "
                                                      "derived from the bulk density."),
+    threads: Optional[int] = typer.Option(None, "--threads", help="numba threads per worker "
+                                          "(default: cores / workers; 1 below 2,000 particles)."),
     vtk: bool = typer.Option(False, "--vtk", help="Write ParaView snapshots (out/vtk/)."),
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Where prepared specimens "
                                              "are kept (default $AGRIDEM_CACHE/specimens or "
@@ -94,7 +96,7 @@ def rst(
     optional = {"n_particles": particles, "diameter": diameter,
                 "shear_displacement": displacement, "shear_speed": shear_speed,
                 "inertial_number_target": inertial_number, "bulk_density": bulk_density,
-                "particle_density": particle_density}
+                "particle_density": particle_density, "threads": threads}
     overrides.update({key: v for key, v in optional.items() if v is not None})
     if displacement is not None:
         from agridem.lab.ring_shear import QUICK
@@ -106,6 +108,8 @@ def rst(
         overrides["residual_window"] = (lo, hi)
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers = {workers} must be >= 1")
+    if threads is not None and threads < 1:
+        raise ConfigError(f"--threads = {threads} must be >= 1")
     cfg = quick_config(**overrides) if quick else RingShearConfig(**overrides)
     typer.echo(f"ring shear test: {cfg.material}, {cfg.n_particles} spheres of "
                f"{cfg.diameter * 1e3:g} mm, normal stresses "

@@ -52,7 +52,7 @@ import math
 import os
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -242,14 +242,16 @@ class RingShearConfig:
             raise ConfigError(f"ridge_profile = {self.ridge_profile!r} is not one of "
                               f"{sorted(_TRIANGULAR_FILL)}")
         if not 0 < self.ridge_width_fraction <= 1:
-            raise ConfigError(f"ridge_width_fraction = {self.ridge_width_fraction} must be in (0, 1]")
+            raise ConfigError(f"ridge_width_fraction = {self.ridge_width_fraction} must be in "
+                              "(0, 1]")
         for name in ("platen_friction", "side_friction", "deposit_friction",
                      "deposit_damping_ratio"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} = {v} must be >= 0")
         if not 0 < self.generation_packing < 0.38:
-            raise ConfigError(f"generation_packing = {self.generation_packing} must be in (0, 0.38)")
+            raise ConfigError(f"generation_packing = {self.generation_packing} must be in "
+                              "(0, 0.38)")
         positive("equilibrium_ratio", self.equilibrium_ratio)
         if not 0 <= self.local_damping < 1:
             raise ConfigError(f"local_damping = {self.local_damping} must be in [0, 1)")
@@ -356,17 +358,18 @@ def quick_config(**overrides) -> RingShearConfig:
 
 #: The quick case: 4 mm spheres (1,210 of them fill the same specimen volume as
 #: 9,680 spheres of 2 mm), serrations scaled with the particle size (18 ridges,
-#: 4 mm high), sheared to 30 mm with the residual window at 15-30 mm (the
-#: residual state is reached after about 5 mm with these particles).  Same
-#: vessel, procedure and inertial-number limit as the paper-size test.
+#: 4 mm high), sheared to 20 mm with the residual window at 10-20 mm: with
+#: these particles the curve is flat after about 6 mm (windows 10-20, 12.5-25
+#: and 15-30 mm agree within 1.5 %).  Same vessel, procedure and inertial-number
+#: limit as the paper-size test.
 QUICK: dict[str, Any] = dict(
     n_particles=1210,
     diameter=4.0e-3,
     n_ridges=18,
     ridge_height=4.0e-3,
     ridge_radial_bands=2,
-    shear_displacement=0.030,
-    residual_window=(0.015, 0.030),
+    shear_displacement=0.020,
+    residual_window=(0.010, 0.020),
     record_interval=0.5e-3,
     settle_window=1000,
 )
@@ -389,7 +392,8 @@ def inertial_number(omega: float, cfg: RingShearConfig, stress: float, height: f
 def shear_rate_for(cfg: RingShearConfig, stress: float, height: float, density: float) -> float:
     """Angular velocity (rad/s) that gives ``inertial_number_target`` at ``stress``."""
     hb = min(cfg.shear_band_diameters * cfg.diameter, height)
-    return cfg.inertial_number_target * math.sqrt(stress / density) * hb / (cfg.diameter * cfg.r_mean)
+    return (cfg.inertial_number_target * math.sqrt(stress / density) * hb
+            / (cfg.diameter * cfg.r_mean))
 
 
 # ============================================================================ vessel
@@ -569,7 +573,9 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
     sim.update_material(RESIDUE, **changes)
     for wall_mat in (RESIDUE, PLATEN, SIDE):
         sim.set_pair_properties(RESIDUE, wall_mat, normal_damping_ratio=0.0)
-    _solve(sim, cfg.equilibrium_ratio, 200, 1_000_000, say, "settling")
+    if not _solve(sim, cfg.equilibrium_ratio, 200, 1_000_000, say, "settling"):
+        raise SimulationError("specimen settling with the test damping did not reach the "
+                              f"equilibrium ratio {cfg.equilibrium_ratio} in 1e6 steps")
     packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
     ztop = float((sim.balls.pos[:, 2] + sim.balls.radius).max())
     add_top_platen(sim, cfg, ztop + cfg.ridge_height + 0.1 * cfg.diameter)
@@ -793,7 +799,8 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
                 row["specimen_height_m"] = h
                 row["unbalanced_ratio"] = sim.unbalanced_ratio("mean")
                 row["coordination_number"] = sim.coordination_number()
-                row["inertial_number"] = inertial_number(omega, cfg, row["normal_stress_pa"], h, rho)
+                row["inertial_number"] = inertial_number(omega, cfg, row["normal_stress_pa"], h,
+                                                         rho)
                 row["time_s"] = sim.time - t0
                 row["step"] = sim.step - step0
                 records.append(row)
@@ -992,6 +999,17 @@ class RingShearResult:
         return [r.residual_shear_stress_pa for r in self.runs]
 
 
+def _default_threads(cfg: RingShearConfig, workers: int) -> int:
+    """numba threads per worker: the cores shared out, one for small specimens.
+
+    Below about 2,000 particles a step is too short for thread dispatch to pay
+    (and on a shared machine spinning worker threads cost more than they gain).
+    """
+    if cfg.n_particles < 2000:
+        return 1
+    return max(1, (os.cpu_count() or 1) // max(workers, 1))
+
+
 def _default_workers(n: int) -> int:
     return max(1, min(n, os.cpu_count() or 1))
 
@@ -1024,8 +1042,7 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
     workers = _default_workers(n) if workers is None else int(workers)
     if workers < 1:
         raise ConfigError(f"workers = {workers} must be >= 1")
-    cores = os.cpu_count() or 1
-    threads = cfg.threads or max(1, cores // min(workers, n))
+    threads = cfg.threads or _default_threads(cfg, min(workers, n))
     out_path = Path(out) if out is not None else None
     if out_path is not None:
         out_path.mkdir(parents=True, exist_ok=True)
@@ -1040,7 +1057,17 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
         return str(out_path / "vtk" / f"sigma_{_kpa(cfg.pressures[i])}kPa")
 
     results: list[dict | None] = [None] * n
-    bar = _Progress(cfg, enabled=progress)
+    bar = _Progress(cfg, enabled=progress, log=None if progress else log)
+
+    def finished(i: int, r: dict) -> None:
+        results[i] = r
+        say(f"sigma = {cfg.pressures[i] / 1e3:g} kPa done: residual tau = "
+            f"{r['residual']['shear_stress_pa'] / 1e3:.3f} kPa, I_max = "
+            f"{r['inertial_number_max']:.2g}, {r['wall_s']:.0f} s")
+        if out_path is not None:  # partial result, so that a long run that dies keeps it
+            part = {k: v for k, v in r.items() if k != "records"}
+            (out_path / f"partial_{_kpa(cfg.pressures[i])}kPa.json").write_text(
+                json.dumps(_jsonable(part), indent=1, default=str))
     try:
         if workers == 1:
             for i, p in enumerate(cfg.pressures):
@@ -1051,7 +1078,7 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
                     r = run_pressure(cfg, p, spec_path, report,
                                      Path(snap_dir(i)) if snap_dir(i) else None, threads)
                 r["warnings"] = [str(w.message) for w in caught]
-                results[i] = r
+                finished(i, r)
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
@@ -1069,7 +1096,7 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
                             bar.update(*queue.get())
                         done = {f for f in pending if f.done()}
                         for f in done:
-                            results[futs[f]] = f.result()
+                            finished(futs[f], f.result())
                         pending -= done
                         time.sleep(0.2)
                     while not queue.empty():
@@ -1174,15 +1201,22 @@ def write_outputs(result: RingShearResult, out: Path) -> None:
             pname = f"rst_profile_{_kpa(r.normal_stress_target_pa)}kPa.csv"
             pd.DataFrame(prof).to_csv(out / pname, index=False, float_format="%.6g")
             files.append(pname)
-    summary = dict(result.summary)
-    summary["files"] = files + ["stress_displacement.png", "envelope.png", "manifest.json"]
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     plot_stress_displacement(result.curves, out / "stress_displacement.png",
                              title=f"Ring shear test, {cfg.material}"
-                                   + (" (quick case)" if cfg.quick else ""))
+                                   + (" (quick case)" if cfg.quick else ""),
+                             window=cfg.residual_window)
+    files.append("stress_displacement.png")
     if result.envelope is not None:
         plot_envelope(result.envelope, out / "envelope.png",
                       title=f"Failure envelope, {cfg.material}")
+        files.append("envelope.png")
+    if cfg.snapshots and (out / "vtk").is_dir():
+        files.append("vtk/")
+    summary = dict(result.summary)
+    summary["files"] = files + ["manifest.json"]
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    for p in out.glob("partial_*kPa.json"):  # superseded by summary.json
+        p.unlink()
     write_manifest(out / "manifest.json", command="rst", config=cfg.to_dict(), seed=cfg.seed,
                    wall_s=result.summary["wall_s"],
                    threads=result.summary["threads_per_worker"],
@@ -1204,9 +1238,12 @@ def _jsonable(x):
 class _Progress:
     """A rich progress bar per pressure (displacement in mm); silent when disabled."""
 
-    def __init__(self, cfg: RingShearConfig, enabled: bool = True):
+    def __init__(self, cfg: RingShearConfig, enabled: bool = True,
+                 log: Callable[[str], None] | None = None):
         self.cfg = cfg
         self.bar = None
+        self.log = log
+        self.logged = [0.0] * len(cfg.pressures)
         if not enabled:
             return
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -1215,12 +1252,20 @@ class _Progress:
                             TextColumn("{task.fields[stage]}"),
                             TextColumn("{task.completed:.1f}/{task.total:.0f} mm"),
                             TimeElapsedColumn())
-        self.tasks = [self.bar.add_task(f"sigma = {p / 1e3:g} kPa", total=cfg.shear_displacement * 1e3,
-                                        stage="waiting") for p in cfg.pressures]
+        self.tasks = [self.bar.add_task(f"sigma = {p / 1e3:g} kPa",
+                                        total=cfg.shear_displacement * 1e3, stage="waiting")
+                      for p in cfg.pressures]
         self.bar.start()
 
     def update(self, index: int, stage: str, value: float) -> None:
         if self.bar is None:
+            # Without a bar, a log line every tenth of the shear displacement.
+            step = 0.1 * self.cfg.shear_displacement
+            due = value >= self.logged[index] + step - 1e-9
+            if self.log is not None and stage == "shear" and due:
+                self.logged[index] = value
+                self.log(f"  sigma = {self.cfg.pressures[index] / 1e3:g} kPa: "
+                         f"{value * 1e3:.0f} / {self.cfg.shear_displacement * 1e3:g} mm")
             return
         if stage == "shear":
             self.bar.update(self.tasks[index], completed=value * 1e3, stage="shearing")
