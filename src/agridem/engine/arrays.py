@@ -50,8 +50,11 @@ class Pairs(NamedTuple):
     fn: np.ndarray  # (m,) linear normal force, compression positive
     nold: np.ndarray  # (m, 3) normal of the previous step
     cflag: np.ndarray  # (m,) uint8 contact flags (contact.F_*)
-    force: np.ndarray  # (m, 3) total force on end2 this step
-    arm: np.ndarray  # (m, 2) distances from the two centres to the contact point
+    # The pair's load of this step as one record per pair (the gather of the
+    # per-ball pass then reads one cache line per pair): force on end2 F (0:3),
+    # c = n x F (3:6), arms a1, a2 from the centres to the contact point (6:8).
+    # End1 receives -F and torque -a1 c, end2 +F and -a2 c (plus bond moments).
+    load: np.ndarray  # (m, 8)
     e_slip: np.ndarray  # (m,) J
     e_dash: np.ndarray  # (m,) J
     # Parallel-bond state; length m when bonds are in use, else 0.
@@ -61,6 +64,16 @@ class Pairs(NamedTuple):
     mbt: np.ndarray  # (mb,) bond twisting moment on end2
     mbb: np.ndarray  # (mb, 3) bond bending moment on end2
     e_bond_break: np.ndarray  # (mb,) strain energy released at breakage, J
+
+    @property
+    def force(self) -> np.ndarray:
+        """(m, 3) view: total force on end2 this step."""
+        return self.load[:, 0:3]
+
+    @property
+    def arm(self) -> np.ndarray:
+        """(m, 2) view: distances from the two centres to the contact point."""
+        return self.load[:, 6:8]
 
 
 class WallContacts(NamedTuple):
@@ -128,8 +141,8 @@ def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
     mb = m if bonds else 0
     return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
                  np.zeros(n + 1, np.int64), np.zeros(m, np.int64), np.zeros((m, 3)), np.zeros(m),
-                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 3)), np.zeros((m, 2)),
-                 np.zeros(m), np.zeros(m), np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)),
+                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(m),
+                 np.zeros(m), np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)),
                  np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
 
 

@@ -6,7 +6,8 @@ feed it differ. Contact properties come from a material-pair table
 contact model is a set of columns plus a law, and the parallel-bond model adds
 its columns and a law that runs beside this one in the same loop.
 
-Per-contact state (arrays of the contact table, index ``k``):
+Per-contact state (arrays of the contact table, index ``k``; the law itself
+works on scalars and the loops load and store them):
 ``fs[k]`` shear force on end2 (global vector in the contact plane),
 ``fn[k]`` linear normal force (compression positive), ``nold[k]`` the normal of
 the previous step, ``cflag[k]`` bit flags, ``e_slip[k]`` and ``e_dash[k]``
@@ -94,27 +95,45 @@ def rotate_into_plane(vx, vy, vz, nox, noy, noz, nx, ny, nz, twist):
 
 
 @njit(cache=True, inline="always")
-def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, ddy, ddz,
-               twist, mass_c, dt, bonded):
-    """Linear part plus dashpots for contact ``k``; returns the force on end2.
+def law_props(props, a, b):
+    """The linear-law columns of material pair ``(a, b)`` as a tuple of scalars.
 
-    ``(ddx, ddy, ddz)`` is the relative displacement increment of end2 with
-    respect to end1 over this step, ``mass_c`` the contact mass used by the
-    dashpots. The caller maintains ``F_NORMAL`` and ``nold``.
+    The hot loops pass this tuple rather than a row view of ``props``: a view
+    costs a reference-count update per contact in numba.
     """
-    flag = cflag[k]
-    rgap = p[P_RGAP]
+    return (props[a, b, P_KN], props[a, b, P_KS], props[a, b, P_MU], props[a, b, P_BETA_N],
+            props[a, b, P_BETA_S], props[a, b, P_DP_MODE], props[a, b, P_RGAP],
+            props[a, b, P_LIN_MODE])
+
+
+@njit(cache=True, inline="always")
+def linear_law(lp, flag, fsx, fsy, fsz, fn_old, nox, noy, noz, gap, nx, ny, nz, ddx, ddy, ddz,
+               twist, inv_mass_sum, dt, bonded):
+    """Linear part plus dashpots of one contact over one step.
+
+    In: ``lp`` (:func:`law_props` of the pair), the contact's stored state
+    (flags, shear force ``fs`` on end2, linear normal force ``fn_old``, previous
+    normal ``no``), its geometry (``gap``, unit normal ``n`` from end1 to end2),
+    the relative displacement increment ``dd`` of end2 with respect to end1 over
+    this step, the mean-spin ``twist`` (physics.md 1.5), ``inv_mass_sum`` =
+    1/m1 + 1/m2 (1/m for a wall; its inverse is the dashpots' contact mass).
+
+    Out: ``(flag, fsx, fsy, fsz, fn, slip_energy, dashpot_energy, fx, fy, fz)``:
+    the new state, the energy dissipated this step by slip and by the dashpots,
+    and the total force on end2. Scalars in and out, no arrays: in numba an
+    array handed to an inlined function costs reference-count updates per call,
+    which in the contact loop cost more than the law itself. The caller stores
+    the state and maintains ``F_NORMAL`` and the previous normal.
+    """
+    kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode = lp
     if gap > rgap:
         if flag & F_ACTIVE:
             # Reset on deactivation (A-17): the next touch starts with no shear.
-            fs[k, 0] = 0.0
-            fs[k, 1] = 0.0
-            fs[k, 2] = 0.0
-            fn[k] = 0.0
-        cflag[k] = flag & ~(F_ACTIVE | F_SLIP)
-        return 0.0, 0.0, 0.0
-    kn = p[P_KN]
-    ks = p[P_KS]
+            fsx = 0.0
+            fsy = 0.0
+            fsz = 0.0
+            fn_old = 0.0
+        return (flag & ~(F_ACTIVE | F_SLIP), fsx, fsy, fsz, fn_old, 0.0, 0.0, 0.0, 0.0, 0.0)
     ddn = ddx * nx + ddy * ny + ddz * nz
     dsx = ddx - ddn * nx
     dsy = ddy - ddn * ny
@@ -129,27 +148,27 @@ def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, 
             c = 1.0
         if c > 1.0:
             c = 1.0
-    if p[P_LIN_MODE] == 0.0:
+    if lin_mode == 0.0:
         fnew = kn * delta
     else:
-        fnew = fn[k] - kn * c * ddn
+        fnew = fn_old - kn * c * ddn
     if fnew < 0.0:
         fnew = 0.0
-    fx = fs[k, 0]
-    fy = fs[k, 1]
-    fz = fs[k, 2]
+    fx = fsx
+    fy = fsy
+    fz = fsz
     if was_active and (flag & F_NORMAL):
-        fx, fy, fz = rotate_into_plane(fx, fy, fz, nold[k, 0], nold[k, 1], nold[k, 2],
-                                       nx, ny, nz, twist)
+        fx, fy, fz = rotate_into_plane(fx, fy, fz, nox, noy, noz, nx, ny, nz, twist)
     ox = fx
     oy = fy
     oz = fz
     fx -= ks * c * dsx
     fy -= ks * c * dsy
     fz -= ks * c * dsz
-    fmax = p[P_MU] * fnew
+    fmax = mu * fnew
     mag = math.sqrt(fx * fx + fy * fy + fz * fz)
     slip = False
+    e_slip = 0.0
     if mag > fmax:
         slip = True
         if mag > 0.0:
@@ -164,18 +183,13 @@ def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, 
             uz = c * dsz + (fz - oz) / ks
             w = 0.5 * ((fx + ox) * ux + (fy + oy) * uy + (fz + oz) * uz)
             if w < 0.0:
-                e_slip[k] -= w
-    fs[k, 0] = fx
-    fs[k, 1] = fy
-    fs[k, 2] = fz
-    fn[k] = fnew
+                e_slip = -w
     tx = fnew * nx + fx
     ty = fnew * ny + fy
     tz = fnew * nz + fz
-    beta_n = p[P_BETA_N]
-    beta_s = p[P_BETA_S]
+    e_dash = 0.0
     if beta_n > 0.0 or beta_s > 0.0:
-        mode = p[P_DP_MODE]
+        mass_c = 1.0 / inv_mass_sum
         fdn = 0.0
         if beta_n > 0.0:
             fdn = -2.0 * beta_n * math.sqrt(mass_c * kn) * ddn / dt
@@ -187,7 +201,7 @@ def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, 
         fdx = -cs * dsx
         fdy = -cs * dsy
         fdz = -cs * dsz
-        e_dash[k] -= fdn * ddn + fdx * dsx + fdy * dsy + fdz * dsz
+        e_dash = -(fdn * ddn + fdx * dsx + fdy * dsy + fdz * dsz)
         tx += fdn * nx + fdx
         ty += fdn * ny + fdy
         tz += fdn * nz + fdz
@@ -196,5 +210,4 @@ def linear_law(k, fs, fn, nold, cflag, e_slip, e_dash, p, gap, nx, ny, nz, ddx, 
         flag |= F_SLIP
     else:
         flag &= ~F_SLIP
-    cflag[k] = flag
-    return tx, ty, tz
+    return flag, fx, fy, fz, fnew, e_slip, e_dash, tx, ty, tz

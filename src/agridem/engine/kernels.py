@@ -27,6 +27,8 @@ from agridem.engine.contact import (
     MODEL_PBOND,
     P_KN,
     P_MODEL,
+    P_RGAP,
+    law_props,
     linear_law,
 )
 from agridem.engine.geometry import CYLINDER, DISK, PLANE, TRIANGLE, piece_contact
@@ -45,7 +47,7 @@ PAIR_CHUNK = 1024
 
 @njit(cache=True, parallel=True)
 def pair_forces(B, C, props, dt):
-    """Forces of all ball-ball candidate pairs (stored on end2 in ``C.force``).
+    """Forces of all ball-ball candidate pairs (their load records ``C.load``).
 
     The parallel loop only hands out chunks: numba does not write back through
     NamedTuple fields inside a prange body, so the work lives in a plain function.
@@ -79,39 +81,41 @@ def _pair_chunk(B, C, props, dt, k0, k1):
     c_fn = C.fn
     c_nold = C.nold
     c_cflag = C.cflag
-    c_force = C.force
-    c_arm = C.arm
+    c_load = C.load
     c_e_slip = C.e_slip
     c_e_dash = C.e_dash
     c_bstate = C.bstate
     m = c_pi.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     for k in range(k0, k1):
-        i = c_pi[k]
-        j = c_pj[k]
+        # Unsigned ball indices: numba then skips its negative-index wraparound.
+        i = np.uint32(c_pi[k])
+        j = np.uint32(c_pj[k])
         dx = b_pos[j, 0] - b_pos[i, 0]
         dy = b_pos[j, 1] - b_pos[i, 1]
         dz = b_pos[j, 2] - b_pos[i, 2]
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
         ri = b_radius[i]
         rj = b_radius[j]
-        gap = dist - ri - rj
-        p = props[b_material[i], b_material[j]]
+        mi = b_material[i]
+        mj = b_material[j]
+        reach = ri + rj + props[mi, mj, P_RGAP]
+        d2 = dx * dx + dy * dy + dz * dz
         bonded = has_bonds and c_bstate[k] == BONDED
-        if (gap > p[6] and not bonded) or dist == 0.0:
-            # p[6] is the reference gap; an inactive contact carries nothing. Its
-            # force rows are zeroed once, when it opens (cflag then reads 0), so
+        if ((reach < 0.0 or d2 > reach * reach) and not bonded) or d2 == 0.0:
+            # Beyond the reference gap an inactive contact carries nothing: its
+            # load record is zeroed once, when it opens (cflag then reads 0), so
             # most inactive candidates cost a distance test and no stores.
             if c_cflag[k] != 0:
-                linear_law(k, c_fs, c_fn, c_nold, c_cflag, c_e_slip, c_e_dash, p, gap,
-                           0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, dt, False)
+                # Reset on opening (A-17): the next touch starts with no history.
                 c_cflag[k] = 0
-                c_force[k, 0] = 0.0
-                c_force[k, 1] = 0.0
-                c_force[k, 2] = 0.0
-                c_arm[k, 0] = 0.0
-                c_arm[k, 1] = 0.0
+                c_fn[k] = 0.0
+                for d in range(3):
+                    c_fs[k, d] = 0.0
+                for d in range(8):
+                    c_load[k, d] = 0.0
             continue
+        dist = math.sqrt(d2)
+        gap = dist - ri - rj
         inv = 1.0 / dist
         nx = dx * inv
         ny = dy * inv
@@ -135,50 +139,56 @@ def _pair_chunk(B, C, props, dt, k0, k1):
         ddy = (u2y - u1y) * dt
         ddz = (u2z - u1z) * dt
         twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
-        mass_c = 1.0 / (b_inv_mass[i] + b_inv_mass[j])
-        fx, fy, fz = linear_law(k, c_fs, c_fn, c_nold, c_cflag, c_e_slip, c_e_dash, p, gap,
-                                nx, ny, nz, ddx, ddy, ddz, twist, mass_c, dt, bonded)
-        if bonded and p[P_MODEL] == MODEL_PBOND:
-            bx, by, bz = bond_law(k, C, p, ri, rj, nx, ny, nz, ddx, ddy, ddz,
+        flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(
+            law_props(props, mi, mj), c_cflag[k], c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k],
+            c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], gap, nx, ny, nz, ddx, ddy, ddz, twist,
+            b_inv_mass[i] + b_inv_mass[j], dt, bonded)
+        c_fs[k, 0] = sx
+        c_fs[k, 1] = sy
+        c_fs[k, 2] = sz
+        c_fn[k] = fn
+        if e_slip != 0.0:
+            c_e_slip[k] += e_slip
+        if e_dash != 0.0:
+            c_e_dash[k] += e_dash
+        if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
+            bx, by, bz = bond_law(k, C, props[mi, mj], ri, rj, nx, ny, nz, ddx, ddy, ddz,
                                   (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
             fx += bx
             fy += by
             fz += bz
-        c_force[k, 0] = fx
-        c_force[k, 1] = fy
-        c_force[k, 2] = fz
-        c_arm[k, 0] = ai
-        c_arm[k, 1] = aj
+        c_load[k, 0] = fx
+        c_load[k, 1] = fy
+        c_load[k, 2] = fz
+        c_load[k, 3] = ny * fz - nz * fy
+        c_load[k, 4] = nz * fx - nx * fz
+        c_load[k, 5] = nx * fy - ny * fx
+        c_load[k, 6] = ai
+        c_load[k, 7] = aj
         c_nold[k, 0] = nx
         c_nold[k, 1] = ny
         c_nold[k, 2] = nz
-        c_cflag[k] |= F_NORMAL
+        c_cflag[k] = flag | F_NORMAL
 
 
-@njit(cache=True, inline="always")
-def _pair_load(force, arm, nold, mbt, mbb, bstate, has_moment, k, end):
-    """Load of pair ``k`` in the form both ends accumulate: end1 subtracts it, end2 adds it.
+@njit(cache=True)
+def _bond_moments(row_ptr, col_ptr, col_idx, bstate, nold, mbt, mbb, i, tx, ty, tz):
+    """Add the bond moments of ball ``i``'s intact bonds to its torque.
 
-    Force: the force on end2, F. Torque: end1 gets -ai (n x F) - Mb and end2
-    gets -aj (n x F) + Mb (Mb the bond moment on end2), hence the sign flip of
-    the force term for ``end == 1``.
+    Mb is the moment on end2: end1 receives -Mb, end2 +Mb.
     """
-    gx = force[k, 0]
-    gy = force[k, 1]
-    gz = force[k, 2]
-    a = arm[k, end]
-    nx = nold[k, 0]
-    ny = nold[k, 1]
-    nz = nold[k, 2]
-    sgn = 1.0 if end == 0 else -1.0
-    tx = sgn * a * (ny * gz - nz * gy)
-    ty = sgn * a * (nz * gx - nx * gz)
-    tz = sgn * a * (nx * gy - ny * gx)
-    if has_moment and bstate[k] == BONDED:
-        tx += mbt[k] * nx + mbb[k, 0]
-        ty += mbt[k] * ny + mbb[k, 1]
-        tz += mbt[k] * nz + mbb[k, 2]
-    return gx, gy, gz, tx, ty, tz
+    for k in range(row_ptr[i], row_ptr[i + 1]):
+        if bstate[k] == BONDED:
+            tx -= mbt[k] * nold[k, 0] + mbb[k, 0]
+            ty -= mbt[k] * nold[k, 1] + mbb[k, 1]
+            tz -= mbt[k] * nold[k, 2] + mbb[k, 2]
+    for q in range(col_ptr[i], col_ptr[i + 1]):
+        k = col_idx[q]
+        if bstate[k] == BONDED:
+            tx += mbt[k] * nold[k, 0] + mbb[k, 0]
+            ty += mbt[k] * nold[k, 1] + mbb[k, 1]
+            tz += mbt[k] * nold[k, 2] + mbb[k, 2]
+    return tx, ty, tz
 
 
 @njit(cache=True, inline="always")
@@ -354,8 +364,7 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
     c_col_ptr = C.col_ptr
     c_col_idx = C.col_idx
     c_nold = C.nold
-    c_force = C.force
-    c_arm = C.arm
+    c_load = C.load
     c_bstate = C.bstate
     c_mbt = C.mbt
     c_mbb = C.mbb
@@ -390,23 +399,25 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
         tz = 0.0
         # Pairs where i is end1 (force -F, arm ai along +n), then end2 (+F, arm aj along -n).
         for k in range(c_row_ptr[i], c_row_ptr[i + 1]):
-            dfx, dfy, dfz, dtx, dty, dtz = _pair_load(c_force, c_arm, c_nold, c_mbt, c_mbb,
-                                                      c_bstate, has_moment, k, 0)
-            fx -= dfx
-            fy -= dfy
-            fz -= dfz
-            tx -= dtx
-            ty -= dty
-            tz -= dtz
+            a = c_load[k, 6]
+            fx -= c_load[k, 0]
+            fy -= c_load[k, 1]
+            fz -= c_load[k, 2]
+            tx -= a * c_load[k, 3]
+            ty -= a * c_load[k, 4]
+            tz -= a * c_load[k, 5]
         for q in range(c_col_ptr[i], c_col_ptr[i + 1]):
-            dfx, dfy, dfz, dtx, dty, dtz = _pair_load(c_force, c_arm, c_nold, c_mbt, c_mbb,
-                                                      c_bstate, has_moment, c_col_idx[q], 1)
-            fx += dfx
-            fy += dfy
-            fz += dfz
-            tx += dtx
-            ty += dty
-            tz += dtz
+            k = c_col_idx[q]
+            a = c_load[k, 7]
+            fx += c_load[k, 0]
+            fy += c_load[k, 1]
+            fz += c_load[k, 2]
+            tx -= a * c_load[k, 3]
+            ty -= a * c_load[k, 4]
+            tz -= a * c_load[k, 5]
+        if has_moment:
+            tx, ty, tz = _bond_moments(c_row_ptr, c_col_ptr, c_col_idx, c_bstate, c_nold, c_mbt,
+                                       c_mbb, i, tx, ty, tz)
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]
@@ -428,8 +439,8 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 w_nrm[k, 2] = nz
                 w_gap[k] = gap
                 w_feature[k] = feat if ok else -1
-                pw = props[b_material[i], Wl.material[Wl.pwall[pc]]]
-                w_keep[k] = 1 if (ok and gap <= pw[6]) else 0
+                rgap = props[b_material[i], Wl.material[Wl.pwall[pc]], P_RGAP]
+                w_keep[k] = 1 if (ok and gap <= rgap) else 0
                 if Wl.ptype[pc] == TRIANGLE:
                     meshes = True
             if meshes:
@@ -437,13 +448,13 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
             for k in range(w0, w1):
                 pc = w_piece[k]
                 w = Wl.pwall[pc]
-                pw = props[b_material[i], Wl.material[w]]
+                pw = law_props(props, b_material[i], Wl.material[w])
                 if w_keep[k] == 0:
                     if w_cflag[k] != 0:
-                        linear_law(k, w_fs, w_fn, w_nold, w_cflag, w_e_slip, w_e_dash,
-                                   pw, 1e300, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, dt,
-                                   False)
                         w_cflag[k] = 0
+                        w_fn[k] = 0.0
+                        for d in range(3):
+                            w_fs[k, d] = 0.0
                     w_force[k, 0] = 0.0
                     w_force[k, 1] = 0.0
                     w_force[k, 2] = 0.0
@@ -466,14 +477,22 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 u2x, u2y, u2z = _wall_point_velocity(Wl, w, cx, cy, cz)
                 twist = 0.5 * ((w0x + Wl.spin[w, 0]) * nx + (w0y + Wl.spin[w, 1]) * ny
                                + (w0z + Wl.spin[w, 2]) * nz) * dt
-                gx, gy, gz = linear_law(k, w_fs, w_fn, w_nold, w_cflag, w_e_slip,
-                                        w_e_dash, pw, gap, nx, ny, nz, (u2x - u1x) * dt,
-                                        (u2y - u1y) * dt, (u2z - u1z) * dt, twist,
-                                        1.0 / b_inv_mass[i], dt, False)
+                flag, sx, sy, sz, fn, e_slip, e_dash, gx, gy, gz = linear_law(
+                    pw, w_cflag[k], w_fs[k, 0], w_fs[k, 1], w_fs[k, 2], w_fn[k], w_nold[k, 0],
+                    w_nold[k, 1], w_nold[k, 2], gap, nx, ny, nz, (u2x - u1x) * dt,
+                    (u2y - u1y) * dt, (u2z - u1z) * dt, twist, b_inv_mass[i], dt, False)
+                w_fs[k, 0] = sx
+                w_fs[k, 1] = sy
+                w_fs[k, 2] = sz
+                w_fn[k] = fn
+                if e_slip != 0.0:
+                    w_e_slip[k] += e_slip
+                if e_dash != 0.0:
+                    w_e_dash[k] += e_dash
                 w_nold[k, 0] = nx
                 w_nold[k, 1] = ny
                 w_nold[k, 2] = nz
-                w_cflag[k] |= F_NORMAL
+                w_cflag[k] = flag | F_NORMAL
                 w_force[k, 0] = gx
                 w_force[k, 1] = gy
                 w_force[k, 2] = gz

@@ -23,7 +23,7 @@ def contact_force_stats(B, C, WC):
     has_bonds = C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
     for k in range(C.pi.shape[0]):
         if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
-            f = C.force[k]
+            f = C.load[k]
             total += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
             npp += 1
     for k in range(WC.ball.shape[0]):
@@ -61,7 +61,7 @@ def applied_force_stats(B, C, WC, gravity):
     for i in range(n):
         applied[i] = B.mass[i] * g
     for k in range(C.pi.shape[0]):
-        f = C.force[k]
+        f = C.load[k]
         a = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
         applied[C.pi[k]] += a
         applied[C.pj[k]] += a
@@ -142,8 +142,8 @@ def timestep_estimate(B, C, WC, Wl, props):
             t = kn * nd2 + ks * (1.0 - nd2)
             kt[i, d] += t
             kt[j, d] += t
-            kr[i, d] += ks * C.arm[k, 0] ** 2 * (1.0 - nd2)
-            kr[j, d] += ks * C.arm[k, 1] ** 2 * (1.0 - nd2)
+            kr[i, d] += ks * C.load[k, 6] ** 2 * (1.0 - nd2)
+            kr[j, d] += ks * C.load[k, 7] ** 2 * (1.0 - nd2)
     for k in range(WC.ball.shape[0]):
         if not (WC.keep[k] and (WC.cflag[k] & F_ACTIVE)):
             continue

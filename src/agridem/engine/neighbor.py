@@ -191,7 +191,7 @@ def _merge_pair_rows_range(old, new, dropped, r0, r1):
                 b += 1
             if b < b1 and new.pj[b] == ja:
                 _copy_linear_state(new, b, old, a)
-                _copy_row(new.arm, b, old.arm, a)
+                _copy_row(new.load, b, old.load, a)
                 if bonds_old and bonds_new:
                     new.bstate[b] = old.bstate[a]
                     new.fbn[b] = old.fbn[a]
@@ -230,7 +230,6 @@ def _copy_linear_state(new, b, old, a):
     new.fn[b] = old.fn[a]
     _copy_row(new.nold, b, old.nold, a)
     new.cflag[b] = old.cflag[a]
-    _copy_row(new.force, b, old.force, a)
     new.e_slip[b] = old.e_slip[a]
     new.e_dash[b] = old.e_dash[a]
 
@@ -427,6 +426,7 @@ def _merge_wall_rows_range(old, new, dropped, r0, r1):
                 b += 1
             if b < b1 and new.piece[b] == pa:
                 _copy_linear_state(new, b, old, a)
+                _copy_row(new.force, b, old.force, a)
                 new.arm[b] = old.arm[a]
                 _copy_row(new.point, b, old.point, a)
                 new.e_work[b] = old.e_work[a]

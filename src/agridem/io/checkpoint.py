@@ -24,7 +24,7 @@ from agridem.engine.materials import Material
 from agridem.engine.walls import Wall, WallSpec
 from agridem.errors import ConfigError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: ball-ball pairs keep one load record (force, n x force, arms)
 MAGIC = "agridem-checkpoint"
 
 _CONTAINERS = (("balls", A.Balls), ("pairs", A.Pairs), ("wallc", A.WallContacts),
@@ -70,6 +70,17 @@ def save_checkpoint(sim, path) -> None:
     os.replace(tmp, path)
 
 
+def _upgrade_pairs_v1(arrays: dict) -> None:
+    """Format 1 stored the pair force and arms as separate arrays; build the load record."""
+    force = arrays.pop("pairs.force")
+    arm = arrays.pop("pairs.arm")
+    load = np.zeros((force.shape[0], 8))
+    load[:, 0:3] = force
+    load[:, 3:6] = np.cross(arrays["pairs.nold"], force)
+    load[:, 6:8] = arm
+    arrays["pairs.load"] = load
+
+
 def load_checkpoint(path):
     """Rebuild a :class:`~agridem.engine.simulation.Simulation` from a checkpoint."""
     from agridem.engine.simulation import Ledger, Servo, Simulation
@@ -93,9 +104,12 @@ def load_checkpoint(path):
             sim.material_names.append(m["name"])
         sim.pair_overrides = {tuple(k): v for k, v in meta["pair_overrides"]}
         sim.props = data["props"].copy()
+        arrays = {name: data[name] for name in data.files}
+        if meta["format_version"] < 2:
+            _upgrade_pairs_v1(arrays)
         for prefix, cls in _CONTAINERS:
             setattr(sim, _ATTR[prefix],
-                    cls(*[data[f"{prefix}.{name}"].copy() for name in cls._fields]))
+                    cls(*[arrays[f"{prefix}.{name}"].copy() for name in cls._fields]))
         for k, w in enumerate(meta["walls"]):
             get = lambda f: data[f"spec{k}.{f}"].copy() if f"spec{k}.{f}" in data else None  # noqa: E731
             spec = WallSpec(w["name"], get("piece_types"), get("geometry"), get("vertex_ids"),
