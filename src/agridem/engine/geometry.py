@@ -7,7 +7,7 @@ of the piece, the contact normal (from the ball toward the wall), the signed gap
 and the feature that was hit. All functions are scalar numba kernels so they
 inline into the contact loops.
 
-Row layouts (``g`` is one row of the piece geometry array)::
+Row layouts (``g`` is one row of the piece geometry array ``geom``)::
 
     PLANE     g[0:3] point, g[3:6] unit normal pointing into the specimen side
     DISK      g[0:3] centre, g[3:6] unit normal (specimen side), g[6] r_inner, g[7] r_outer
@@ -53,54 +53,54 @@ def _general_rule(x, y, z, qx, qy, qz, radius):
 
 
 @njit(cache=True)
-def piece_contact(ptype, g, flags, x, y, z, radius):
-    """Closest point of one piece to a ball.
+def piece_contact(ptype, geom, p, flags, x, y, z, radius):
+    """Closest point of piece ``p`` (row ``p`` of ``geom``) to a ball.
 
     Returns ``(qx, qy, qz, nx, ny, nz, gap, feature, valid)``; ``valid`` is false
     when the ball is on the inactive side or the geometry is degenerate.
     """
     two_sided = (flags & TWO_SIDED) != 0
     if ptype == PLANE:
-        s = (x - g[0]) * g[3] + (y - g[1]) * g[4] + (z - g[2]) * g[5]
+        s = (x - geom[p, 0]) * geom[p, 3] + (y - geom[p, 1]) * geom[p, 4] + (z - geom[p, 2]) * geom[p, 5]
         sign = 1.0
         if two_sided and s < 0.0:
             sign = -1.0
         # One-sided: n = -N even when the centre has crossed the plane (A-3).
-        qx = x - s * g[3]
-        qy = y - s * g[4]
-        qz = z - s * g[5]
-        return qx, qy, qz, -sign * g[3], -sign * g[4], -sign * g[5], sign * s - radius, 0, True
+        qx = x - s * geom[p, 3]
+        qy = y - s * geom[p, 4]
+        qz = z - s * geom[p, 5]
+        return qx, qy, qz, -sign * geom[p, 3], -sign * geom[p, 4], -sign * geom[p, 5], sign * s - radius, 0, True
     if ptype == DISK:
-        s = (x - g[0]) * g[3] + (y - g[1]) * g[4] + (z - g[2]) * g[5]
+        s = (x - geom[p, 0]) * geom[p, 3] + (y - geom[p, 1]) * geom[p, 4] + (z - geom[p, 2]) * geom[p, 5]
         if s < 0.0 and not two_sided:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
-        px = x - s * g[3]
-        py = y - s * g[4]
-        pz = z - s * g[5]
-        rx = px - g[0]
-        ry = py - g[1]
-        rz = pz - g[2]
+        px = x - s * geom[p, 3]
+        py = y - s * geom[p, 4]
+        pz = z - s * geom[p, 5]
+        rx = px - geom[p, 0]
+        ry = py - geom[p, 1]
+        rz = pz - geom[p, 2]
         rho = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if g[6] <= rho <= g[7]:
+        if geom[p, 6] <= rho <= geom[p, 7]:
             sign = 1.0 if s >= 0.0 else -1.0
-            return px, py, pz, -sign * g[3], -sign * g[4], -sign * g[5], abs(s) - radius, 0, True
+            return px, py, pz, -sign * geom[p, 3], -sign * geom[p, 4], -sign * geom[p, 5], abs(s) - radius, 0, True
         if rho == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
-        rim = g[7] if rho > g[7] else g[6]
+        rim = geom[p, 7] if rho > geom[p, 7] else geom[p, 6]
         f = rim / rho
-        qx = g[0] + rx * f
-        qy = g[1] + ry * f
-        qz = g[2] + rz * f
+        qx = geom[p, 0] + rx * f
+        qy = geom[p, 1] + ry * f
+        qz = geom[p, 2] + rz * f
         nx, ny, nz, gap, ok = _general_rule(x, y, z, qx, qy, qz, radius)
         return qx, qy, qz, nx, ny, nz, gap, 1, ok
     if ptype == CYLINDER:
-        ax = x - g[0]
-        ay = y - g[1]
-        az = z - g[2]
-        h = ax * g[3] + ay * g[4] + az * g[5]
-        rx = ax - h * g[3]
-        ry = ay - h * g[4]
-        rz = az - h * g[5]
+        ax = x - geom[p, 0]
+        ay = y - geom[p, 1]
+        az = z - geom[p, 2]
+        h = ax * geom[p, 3] + ay * geom[p, 4] + az * geom[p, 5]
+        rx = ax - h * geom[p, 3]
+        ry = ay - h * geom[p, 4]
+        rz = az - h * geom[p, 5]
         r = math.sqrt(rx * rx + ry * ry + rz * rz)
         if r == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
@@ -109,26 +109,26 @@ def piece_contact(ptype, g, flags, x, y, z, radius):
         er_z = rz / r
         # An inner-surface ball whose centre has crossed the surface keeps n = +e_r,
         # so it is pushed back in (A-3).
-        side = g[9]
-        hc = min(max(h, g[7]), g[8])
-        qx = g[0] + hc * g[3] + g[6] * er_x
-        qy = g[1] + hc * g[4] + g[6] * er_y
-        qz = g[2] + hc * g[5] + g[6] * er_z
+        side = geom[p, 9]
+        hc = min(max(h, geom[p, 7]), geom[p, 8])
+        qx = geom[p, 0] + hc * geom[p, 3] + geom[p, 6] * er_x
+        qy = geom[p, 1] + hc * geom[p, 4] + geom[p, 6] * er_y
+        qz = geom[p, 2] + hc * geom[p, 5] + geom[p, 6] * er_z
         if hc == h:
             if side > 0.0:
-                return qx, qy, qz, er_x, er_y, er_z, g[6] - r - radius, 0, True
-            return qx, qy, qz, -er_x, -er_y, -er_z, r - g[6] - radius, 0, True
+                return qx, qy, qz, er_x, er_y, er_z, geom[p, 6] - r - radius, 0, True
+            return qx, qy, qz, -er_x, -er_y, -er_z, r - geom[p, 6] - radius, 0, True
         nx, ny, nz, gap, ok = _general_rule(x, y, z, qx, qy, qz, radius)
         return qx, qy, qz, nx, ny, nz, gap, 1, ok
     # TRIANGLE
-    s = (x - g[0]) * g[9] + (y - g[1]) * g[10] + (z - g[2]) * g[11]
+    s = (x - geom[p, 0]) * geom[p, 9] + (y - geom[p, 1]) * geom[p, 10] + (z - geom[p, 2]) * geom[p, 11]
     if s < 0.0 and not two_sided:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
     qx, qy, qz, feature = closest_point_triangle(
-        x, y, z, g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8]
+        x, y, z, geom[p, 0], geom[p, 1], geom[p, 2], geom[p, 3], geom[p, 4], geom[p, 5], geom[p, 6], geom[p, 7], geom[p, 8]
     )
     if feature == FEATURE_FACE:
         sign = 1.0 if s >= 0.0 else -1.0
-        return qx, qy, qz, -sign * g[9], -sign * g[10], -sign * g[11], abs(s) - radius, 0, True
+        return qx, qy, qz, -sign * geom[p, 9], -sign * geom[p, 10], -sign * geom[p, 11], abs(s) - radius, 0, True
     nx, ny, nz, gap, ok = _general_rule(x, y, z, qx, qy, qz, radius)
     return qx, qy, qz, nx, ny, nz, gap, feature, ok

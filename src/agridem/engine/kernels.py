@@ -32,7 +32,7 @@ from agridem.engine.contact import (
     linear_law,
 )
 from agridem.engine.geometry import CYLINDER, DISK, PLANE, TRIANGLE, piece_contact
-from agridem.engine.pbond import BONDED, bond_law
+from agridem.engine.pbond import BONDED, bond_law, bond_props
 
 # Contraction to FMA and reciprocal arithmetic only: no "nnan"/"ninf", so the
 # non-finite checks stay, and every pair and ball runs the same code whatever
@@ -85,6 +85,11 @@ def _pair_chunk(B, C, props, dt, k0, k1):
     c_e_slip = C.e_slip
     c_e_dash = C.e_dash
     c_bstate = C.bstate
+    c_fbn = C.fbn
+    c_fbs = C.fbs
+    c_mbt = C.mbt
+    c_mbb = C.mbb
+    c_e_bond_break = C.e_bond_break
     m = c_pi.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     for k in range(k0, k1):
@@ -152,8 +157,23 @@ def _pair_chunk(B, C, props, dt, k0, k1):
         if e_dash != 0.0:
             c_e_dash[k] += e_dash
         if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
-            bx, by, bz = bond_law(k, C, props[mi, mj], ri, rj, nx, ny, nz, ddx, ddy, ddz,
-                                  (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
+            (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
+             bx, by, bz) = bond_law(
+                bond_props(props, mi, mj), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1], c_fbs[k, 2],
+                c_mbt[k], c_mbb[k, 0], c_mbb[k, 1], c_mbb[k, 2], (flag & F_NORMAL) != 0,
+                c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], ri, rj, nx, ny, nz, ddx, ddy, ddz,
+                (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
+            c_bstate[k] = state
+            c_fbn[k] = fbn
+            c_fbs[k, 0] = bsx
+            c_fbs[k, 1] = bsy
+            c_fbs[k, 2] = bsz
+            c_mbt[k] = mbt
+            c_mbb[k, 0] = bbx
+            c_mbb[k, 1] = bby
+            c_mbb[k, 2] = bbz
+            if released != 0.0:
+                c_e_bond_break[k] += released
             fx += bx
             fy += by
             fz += bz
@@ -385,6 +405,9 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
     w_nrm = WC.nrm
     w_feature = WC.feature
     w_keep = WC.keep
+    w_ptype = Wl.ptype
+    w_geom = Wl.geom
+    w_pflags = Wl.pflags
     n = b_pos.shape[0]
     has_moment = c_mbb.shape[0] == c_pi.shape[0] and c_pi.shape[0] > 0
     dmax = 0.0
@@ -430,7 +453,7 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
             for k in range(w0, w1):
                 pc = w_piece[k]
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
-                    Wl.ptype[pc], Wl.geom[pc], Wl.pflags[pc], x, y, z, r)
+                    w_ptype[pc], w_geom, pc, w_pflags[pc], x, y, z, r)
                 w_q[k, 0] = qx
                 w_q[k, 1] = qy
                 w_q[k, 2] = qz

@@ -367,7 +367,7 @@ def _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, 
         for p in range(npieces):
             if Wl.ptype[p] == TRIANGLE:
                 continue
-            _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], Wl.geom[p], Wl.pflags[p],
+            _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], Wl.geom, p, Wl.pflags[p],
                                                          x, y, z, r)
             if ok and gap < margin:
                 if fill:
@@ -386,7 +386,7 @@ def _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, 
                 c = (cidx[2] * dims[1] + cidx[1]) * dims[0] + cidx[0]
                 for q in range(start[c], start[c + 1]):
                     p = items[q]
-                    _, _, _, _, _, _, gap, _, ok = piece_contact(TRIANGLE, Wl.geom[p],
+                    _, _, _, _, _, _, gap, _, ok = piece_contact(TRIANGLE, Wl.geom, p,
                                                                  Wl.pflags[p], x, y, z, r)
                     if ok and gap < margin:
                         if fill:

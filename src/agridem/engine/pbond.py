@@ -40,20 +40,24 @@ BONDED = 3
 
 
 @njit(cache=True, inline="always")
-def bond_section(p, r1, r2):
+def section(rmul, r1, r2):
     """Bond radius, area, second moment and polar moment (physics.md 2.2)."""
-    rb = p[P_PB_RMUL] * min(r1, r2)
+    rb = rmul * min(r1, r2)
     area = math.pi * rb * rb
     inertia = 0.25 * math.pi * rb ** 4
     return rb, area, inertia, 2.0 * inertia
 
 
 @njit(cache=True, inline="always")
-def bond_energy(p, r1, r2, fbn, fbsx, fbsy, fbsz, mbt, mbbx, mbby, mbbz):
+def bond_section(p, r1, r2):
+    """:func:`section` for the property row ``p`` of the pair."""
+    return section(p[P_PB_RMUL], r1, r2)
+
+
+@njit(cache=True, inline="always")
+def stored_energy(kbn, kbs, rmul, r1, r2, fbn, fbsx, fbsy, fbsz, mbt, mbbx, mbby, mbbz):
     """Elastic energy stored in one bond."""
-    rb, area, inertia, polar = bond_section(p, r1, r2)
-    kbn = p[P_PB_KN]
-    kbs = p[P_PB_KS]
+    rb, area, inertia, polar = section(rmul, r1, r2)
     e = 0.0
     if kbn > 0.0:
         e += 0.5 * fbn * fbn / (kbn * area)
@@ -65,70 +69,65 @@ def bond_energy(p, r1, r2, fbn, fbsx, fbsy, fbsz, mbt, mbbx, mbby, mbbz):
 
 
 @njit(cache=True, inline="always")
-def bond_law(k, C, p, r1, r2, nx, ny, nz, ddx, ddy, ddz, dthx, dthy, dthz, twist):
-    """Update bond ``k`` by one step; return its force on end2 (zero once broken).
+def bond_energy(p, r1, r2, fbn, fbsx, fbsy, fbsz, mbt, mbbx, mbby, mbbz):
+    """:func:`stored_energy` for the property row ``p`` of the pair."""
+    return stored_energy(p[P_PB_KN], p[P_PB_KS], p[P_PB_RMUL], r1, r2, fbn, fbsx, fbsy, fbsz,
+                         mbt, mbbx, mbby, mbbz)
 
-    ``dd`` is the relative translation increment, ``dth`` the relative rotation
-    increment (w2 - w1) dt, ``twist`` the mean-spin rotation used to carry the
-    stored vectors into the new contact plane (same as the linear shear force).
+
+@njit(cache=True, inline="always")
+def bond_props(props, a, b):
+    """The bond columns of material pair ``(a, b)`` as a tuple of scalars (see law_props)."""
+    return (props[a, b, P_PB_KN], props[a, b, P_PB_KS], props[a, b, P_PB_TEN],
+            props[a, b, P_PB_COH], props[a, b, P_PB_TANFA], props[a, b, P_PB_RMUL],
+            props[a, b, P_PB_MCF])
+
+
+@njit(cache=True, inline="always")
+def bond_law(bp, fbn, sx, sy, sz, mbt, bx, by, bz, rotate, ox, oy, oz, r1, r2, nx, ny, nz,
+             ddx, ddy, ddz, dthx, dthy, dthz, twist):
+    """One step of an intact bond.
+
+    In: ``bp`` (:func:`bond_props`), the stored bond normal force ``fbn``
+    (tension positive), shear force ``s``, twisting moment ``mbt`` and bending
+    moment ``b`` (all on end2), whether to ``rotate`` them from the previous
+    normal ``o`` into the current plane, the radii, the unit normal ``n``, the
+    relative translation increment ``dd``, the relative rotation increment
+    ``dth`` = (w2 - w1) dt and the mean-spin ``twist`` (as for the linear shear
+    force). Out: ``(state, fbn, sx, sy, sz, mbt, bx, by, bz, released, fx, fy,
+    fz)``: BONDED or the failure mode, the new bond loads (zero once broken),
+    the strain energy released by a failure and the bond force on end2.
+    Scalars only, like :func:`agridem.engine.contact.linear_law`.
     """
-    rb, area, inertia, polar = bond_section(p, r1, r2)
-    kbn = p[P_PB_KN]
-    kbs = p[P_PB_KS]
-    sx = C.fbs[k, 0]
-    sy = C.fbs[k, 1]
-    sz = C.fbs[k, 2]
-    bx = C.mbb[k, 0]
-    by = C.mbb[k, 1]
-    bz = C.mbb[k, 2]
-    if C.cflag[k] & F_NORMAL:
-        ox = C.nold[k, 0]
-        oy = C.nold[k, 1]
-        oz = C.nold[k, 2]
+    kbn, kbs, ten, coh, tanfa, rmul, beta = bp
+    rb, area, inertia, polar = section(rmul, r1, r2)
+    if rotate:
         sx, sy, sz = rotate_into_plane(sx, sy, sz, ox, oy, oz, nx, ny, nz, twist)
         bx, by, bz = rotate_into_plane(bx, by, bz, ox, oy, oz, nx, ny, nz, twist)
     ddn = ddx * nx + ddy * ny + ddz * nz
     dtn = dthx * nx + dthy * ny + dthz * nz
-    fbn = C.fbn[k] + kbn * area * ddn
+    fbn = fbn + kbn * area * ddn
     sx -= kbs * area * (ddx - ddn * nx)
     sy -= kbs * area * (ddy - ddn * ny)
     sz -= kbs * area * (ddz - ddn * nz)
-    mbt = C.mbt[k] - kbs * polar * dtn
+    mbt = mbt - kbs * polar * dtn
     bx -= kbn * inertia * (dthx - dtn * nx)
     by -= kbn * inertia * (dthy - dtn * ny)
     bz -= kbn * inertia * (dthz - dtn * nz)
-    beta = p[P_PB_MCF]
     sigma = fbn / area + beta * math.sqrt(bx * bx + by * by + bz * bz) * rb / inertia
     tau = math.sqrt(sx * sx + sy * sy + sz * sz) / area + beta * abs(mbt) * rb / polar
-    ten = p[P_PB_TEN]
     state = BONDED
     if sigma >= ten:
         state = BROKEN_TENSION
     else:
-        s = fbn / area
-        tau_c = p[P_PB_COH] - min(s, ten) * p[P_PB_TANFA]
+        tau_c = coh - min(fbn / area, ten) * tanfa
         if tau >= tau_c:
             state = BROKEN_SHEAR
     if state != BONDED:
-        C.e_bond_break[k] += bond_energy(p, r1, r2, fbn, sx, sy, sz, mbt, bx, by, bz)
-        C.bstate[k] = state
-        fbn = 0.0
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        mbt = 0.0
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
-    C.fbn[k] = fbn
-    C.fbs[k, 0] = sx
-    C.fbs[k, 1] = sy
-    C.fbs[k, 2] = sz
-    C.mbt[k] = mbt
-    C.mbb[k, 0] = bx
-    C.mbb[k, 1] = by
-    C.mbb[k, 2] = bz
-    return -fbn * nx + sx, -fbn * ny + sy, -fbn * nz + sz
+        released = stored_energy(kbn, kbs, rmul, r1, r2, fbn, sx, sy, sz, mbt, bx, by, bz)
+        return state, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, released, 0.0, 0.0, 0.0
+    return (state, fbn, sx, sy, sz, mbt, bx, by, bz, 0.0,
+            -fbn * nx + sx, -fbn * ny + sy, -fbn * nz + sz)
 
 
 def pair_bond_properties(a: Material, b: Material) -> dict[int, float] | None:
