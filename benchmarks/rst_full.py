@@ -19,6 +19,7 @@ Usage::
     python benchmarks/rst_full.py --pressures 50e3 --json benchmarks/results/rst_full.json
     python benchmarks/rst_full.py                       # all three pressures, both cases
     python benchmarks/rst_full.py --skip-full --full-summary out/full/summary.json --reference
+    python benchmarks/rst_full.py --full-displacement 0.04 --reference   # the stored reference
 
 The prepared specimens are cached (``--cache-dir``); specimen preparation is timed
 separately from the test proper (``specimen_wall_s``).
@@ -36,11 +37,16 @@ HERE = Path(__file__).resolve().parent
 REFERENCE = HERE.parent / "tests" / "data" / "rst_quick_vs_full.json"
 
 
-def _run(case: str, pressures, workers, cache_dir, out: Path) -> dict:
+def _run(case: str, pressures, workers, cache_dir, out: Path, full_displacement=None) -> dict:
     from agridem.lab.ring_shear import RingShearConfig, quick_config, run_ring_shear
 
-    cfg = quick_config(pressures=pressures) if case == "quick" else RingShearConfig(
-        pressures=pressures)
+    if case == "quick":
+        cfg = quick_config(pressures=pressures)
+    elif full_displacement is None:
+        cfg = RingShearConfig(pressures=pressures)
+    else:  # a shortened reference: residual over the second half of the displacement
+        cfg = RingShearConfig(pressures=pressures, shear_displacement=full_displacement,
+                              residual_window=(0.5 * full_displacement, full_displacement))
     t0 = time.perf_counter()
     res = run_ring_shear(cfg, out=out / case, workers=workers, cache_dir=cache_dir,
                          progress=sys.stderr.isatty(), log=lambda s: print(f"[{case}] {s}",
@@ -95,6 +101,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--cache-dir", default=None)
     ap.add_argument("--out", default="out/bench_rst")
+    ap.add_argument("--full-displacement", type=float, default=None,
+                    help="shear the paper-size ring this far (m) instead of 0.1, residual over "
+                         "its second half (the 2 mm specimen is steady after ~10 mm)")
     ap.add_argument("--skip-full", action="store_true")
     ap.add_argument("--skip-quick", action="store_true")
     ap.add_argument("--full-summary", nargs="*", default=None,
@@ -112,7 +121,8 @@ def main(argv=None) -> int:
     if args.full_summary:
         full = _merge([_load(p) for p in args.full_summary])
     elif not args.skip_full:
-        full = _run("full", pressures, args.workers, args.cache_dir, out)
+        full = _run("full", pressures, args.workers, args.cache_dir, out,
+                    args.full_displacement)
     if args.quick_summary:
         quick = _merge([_load(p) for p in args.quick_summary])
     elif not args.skip_quick:
@@ -136,6 +146,7 @@ def main(argv=None) -> int:
             keep = ("normal_stress_pa", "residual_shear_stress_pa", "residual_shear_stress_std_pa",
                     "inertial_number_per_run", "wall_s_per_run", "cpu_s_per_run",
                     "steps_per_run", "n_particles", "diameter_m", "shear_displacement_m",
+                    "bottom_slip", "top_slip", "packing_fraction", "particle_density",
                     "residual_window_m", "phi_deg", "cohesion_pa", "r2", "mu", "k", "seed",
                     "version")
             ref = {"note": "written by benchmarks/rst_full.py --reference",

@@ -127,3 +127,17 @@ def test_bad_configuration_names_the_field():
     sim = _sim()
     with pytest.raises(ConfigError, match="material = 'x'"):
         sim.add_balls([[0, 0, 0]], 1e-3, "x")
+
+
+def test_two_rigid_wall_materials_are_allowed_but_not_for_balls():
+    """Walls of two rigid materials (stiffness 0, e.g. frictionless sides and rough
+    platens) need no law between them; balls of a rigid material are an error."""
+    sim = Simulation()
+    sim.add_material(Material(name="side", kn=0.0, ks=0.0, mu=0.0))
+    sim.add_material(Material(name="platen", kn=0.0, ks=0.0, mu=1.0))
+    sim.add_material(Material(name="grain", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
+    sim.add_balls([[0.0, 0.0, 0.0]], 1e-3, "grain")
+    assert sim.contact_properties("grain", "platen")["mu"] == 0.5
+    assert sim.contact_properties("grain", "side")["kn"] == 2e4
+    with pytest.raises(ConfigError, match="rigid"):
+        sim.add_balls([[0.0, 0.0, 0.01]], 1e-3, "side")

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -34,6 +36,8 @@ from agridem.lab.ring_shear import (
 PRESSURES = (12.5e3, 25e3, 50e3)
 #: Short runs: 8 mm of shear, residual over 4-8 mm (after the small peak).
 SHORT = dict(shear_displacement=0.008, residual_window=(0.004, 0.008), threads=1)
+#: Residual strengths of the paper-size ring (benchmarks/rst_full.py --reference).
+REFERENCE = Path(__file__).parent / "data" / "rst_quick_vs_full.json"
 
 
 @pytest.fixture(scope="module")
@@ -206,6 +210,39 @@ def test_cli_rejects_bad_option(tmp_path):
     r = CliRunner().invoke(_app(), ["--pressures", "abc", "--out", str(tmp_path)])
     assert r.exit_code != 0
     assert isinstance(r.exception, ConfigError) and "--pressures" in str(r.exception)
+
+
+# ----------------------------------------------------------------------------- quick vs full
+def _full_ring_reference() -> dict[float, float]:
+    ref = json.loads(REFERENCE.read_text())["full"]
+    assert ref["n_particles"] == RingShearConfig().n_particles
+    assert ref["diameter_m"] == RingShearConfig().diameter
+    return dict(zip(ref["normal_stress_pa"], ref["residual_shear_stress_pa"]))
+
+
+def _check_quick_against_full(pressures, cache) -> None:
+    full = _full_ring_reference()
+    res = run_ring_shear(quick_config(pressures=pressures, threads=1), workers=2,
+                         cache_dir=cache, progress=False)
+    for p, tau in zip(pressures, res.residual_shear_stress_pa):
+        assert abs(tau / full[p] - 1.0) < 0.10, (p, tau, full[p])
+
+
+def test_quick_case_matches_full_ring_at_50kpa(cache):
+    """The quick case (1,210 spheres of 4 mm, its default 20 mm of shear) gives the
+    paper-size ring's residual strength (9,680 spheres of 2 mm) within 10 %.
+
+    The paper-size numbers are stored (tests/data/rst_quick_vs_full.json, from
+    benchmarks/rst_full.py: tens of CPU minutes per normal stress); the quick
+    side is computed here. One normal stress by default, the fastest to shear;
+    AGRIDEM_SLOW=1 checks all three.
+    """
+    _check_quick_against_full((50e3,), cache)
+
+
+@pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
+def test_quick_case_matches_full_ring_all_pressures(cache):
+    _check_quick_against_full(tuple(sorted(_full_ring_reference())), cache)
 
 
 def test_envelope_of_module_run_is_consistent(flax_short):

@@ -3,7 +3,8 @@
 A cycle is three passes over flat arrays:
 
 1. :func:`pair_forces` - every ball-ball candidate pair, in parallel: geometry,
-   relative motion, contact laws; the pair's force is stored once.
+   relative motion, contact laws; the pair's load (force, n x force, arms) is
+   stored once, as one record.
 2. :func:`advance_balls` - every ball, in parallel: gather its pair forces in a
    fixed order, resolve and compute its wall contacts, add gravity, apply local
    damping, kick and drift. Each wall contact belongs to one ball, so nothing
@@ -13,6 +14,15 @@ A cycle is three passes over flat arrays:
 
 :func:`run_cycles` strings these together for many steps without returning to
 Python, and stops early when the Verlet list must be rebuilt.
+
+Writing fast numba here (measured, B1 settled bed): the laws are scalar
+functions (values in, values out) and the loops load and store the arrays
+themselves. An array handed to an inlined function, or a row view such as
+``props[a, b]``, costs atomic reference-count updates on every call; in the
+contact loop those cost more than the contact law (removing them took B1 from
+172 s to 111 s on one thread). Index with unsigned integers where the index
+comes from an array (no negative-index wraparound code), and unpack tuple
+fields into locals (fewer spills).
 """
 from __future__ import annotations
 

@@ -208,6 +208,7 @@ class Simulation:
         self.materials: list[Material] = []
         self.material_names: list[str] = []
         self.pair_overrides: dict[tuple[int, int], dict] = {}
+        self._lawless_pairs: dict[tuple[int, int], str] = {}
         self.props = np.zeros((0, 0, NPROP))
         self.balls = A.empty_balls(0)
         self.pairs = A.empty_pairs(0)
@@ -287,9 +288,16 @@ class Simulation:
     def _rebuild_props(self) -> None:
         n = len(self.materials)
         props = np.zeros((n, n, NPROP))
+        # Pairs of two rigid materials (stiffness 0, e.g. two wall materials) have no
+        # contact law; they are fine as long as no ball-ball contact can need one.
+        self._lawless_pairs = {}
         for i, ma in enumerate(self.materials):
             for j, mb in enumerate(self.materials):
-                cp = inherit(ma, mb, self.convention)
+                try:
+                    cp = inherit(ma, mb, self.convention)
+                except ConfigError as exc:
+                    self._lawless_pairs[(i, j)] = str(exc)
+                    continue
                 row = props[i, j]
                 row[P_KN], row[P_KS], row[P_MU] = cp.kn, cp.ks, cp.mu
                 row[P_BETA_N], row[P_BETA_S] = cp.normal_damping_ratio, cp.shear_damping_ratio
@@ -309,6 +317,15 @@ class Simulation:
                 for key, value in over.items():
                     row[names[key]] = value
         self.props = props
+        self._check_ball_pairs(np.unique(self.balls.material))
+
+    def _check_ball_pairs(self, ball_materials) -> None:
+        """Every pair of materials that balls carry must have a contact law."""
+        for i in ball_materials:
+            for j in ball_materials:
+                msg = self._lawless_pairs.get((int(i), int(j)))
+                if msg is not None:
+                    raise ConfigError(f"balls of these materials can touch: {msg}")
 
     def _enable_bonds(self) -> None:
         if not self.uses_bonds:
@@ -330,6 +347,7 @@ class Simulation:
         if not np.all(rad > 0) or not np.all(np.isfinite(pos)):
             raise ConfigError("ball radius must be > 0 m and positions finite")
         mi = self.material_index(material)
+        self._check_ball_pairs(np.union1d(np.unique(self.balls.material), [mi]))
         n0 = self.n_balls
         n = n0 + n_new
         b = A.Balls(*[A.resized(a, n) for a in self.balls])
