@@ -459,7 +459,7 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
             y = b_pos[i, 1]
             z = b_pos[i, 2]
             r = b_radius[i]
-            meshes = False
+            kept_facets = 0
             for k in range(w0, w1):
                 pc = w_piece[k]
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
@@ -474,9 +474,11 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 w_feature[k] = feat if ok else -1
                 rgap = props[b_material[i], Wl.material[Wl.pwall[pc]], P_RGAP]
                 w_keep[k] = 1 if (ok and gap <= rgap) else 0
-                if Wl.ptype[pc] == TRIANGLE:
-                    meshes = True
-            if meshes:
+                if w_ptype[pc] == TRIANGLE and w_keep[k] == 1:
+                    kept_facets += 1
+            # With at most one facet in reach there is nothing to resolve: a facet that
+            # would make an edge/vertex contact redundant is nearer, so it is in reach too.
+            if kept_facets >= 2:
                 _resolve_facets(WC, Wl, props, b_material[i], w0, w1, r)
             for k in range(w0, w1):
                 pc = w_piece[k]
