@@ -62,18 +62,24 @@ def _load(path: str | None) -> dict | None:
 
 def _merge(summaries: list[dict]) -> dict:
     """Several summaries (e.g. one per pressure) as one, sorted by normal stress."""
+    keys = ("normal_stress_pa", "residual_shear_stress_pa", "residual_shear_stress_std_pa",
+            "inertial_number_per_run", "wall_s_per_run", "cpu_s_per_run", "steps_per_run",
+            "bottom_slip", "top_slip")
     rows = []
     for s in summaries:
-        for i, p in enumerate(s["normal_stress_pa"]):
-            rows.append((p, s["residual_shear_stress_pa"][i], s["inertial_number_per_run"][i],
-                         s["wall_s_per_run"][i], s.get("cpu_s_per_run", [None] * 99)[i],
-                         s["steps_per_run"][i]))
+        for i in range(len(s["normal_stress_pa"])):
+            rows.append(tuple((s.get(k) or [None] * 99)[i] for k in keys))
     rows.sort()
     base = dict(summaries[0])
-    keys = ("normal_stress_pa", "residual_shear_stress_pa", "inertial_number_per_run",
-            "wall_s_per_run", "cpu_s_per_run", "steps_per_run")
     for k, col in zip(keys, zip(*rows)):
         base[k] = list(col)
+    base["wall_s"] = max(s["wall_s"] for s in summaries)
+    if len(rows) >= 2:  # the envelope of the merged set
+        from agridem.analysis.envelope import mohr_coulomb_fit
+
+        env = mohr_coulomb_fit(base["normal_stress_pa"], base["residual_shear_stress_pa"],
+                               base.get("measured_phi_deg"))
+        base.update(phi_deg=env.phi_deg, cohesion_pa=env.cohesion_pa, r2=env.r2)
     return base
 
 

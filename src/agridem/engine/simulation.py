@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numba
 import numpy as np
 
 from agridem.engine import arrays as A
@@ -520,8 +521,6 @@ class Simulation:
 
     # ------------------------------------------------------------------ run
     def set_threads(self, threads: int) -> None:
-        import numba
-
         if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
             raise ConfigError(f"threads = {threads} is out of range "
                               f"(1..{numba.config.NUMBA_NUM_THREADS})")
@@ -646,13 +645,14 @@ class Simulation:
             if self.fixed_dt is None:
                 stop = min(stop, (self.step // self.dt_interval + 1) * self.dt_interval)
             stop = min(stop, (self.step // HEALTH_INTERVAL + 1) * HEALTH_INTERVAL)
+            threads = numba.get_num_threads()
             while self.step < stop:
                 if self._needs_build:
                     self._build()
                 done, status = run_cycles(self.balls, self.pairs, self.wall_contacts, self.walls,
                                           self.props, self.gravity, self.dt, self.skin,
                                           1 if first else stop - self.step, self._chunk,
-                                          self._wall_disp)
+                                          self._wall_disp, threads)
                 self.step += done
                 self.time += done * self.dt
                 if first:
