@@ -731,21 +731,19 @@ def advance_walls(WC, Wl, B, props, dt):
 
 
 @njit(cache=True)
-def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_disp,
-               threads=2):
+def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_disp):
     """Run up to ``nsteps`` cycles; stop after a step that needs a neighbour rebuild.
 
     Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
     2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
-    since the last build between calls; ``threads`` is numba's thread count
-    (``numba.get_num_threads()``, passed in: read inside, it would stop numba
-    from caching this function).
+    since the last build between calls.
     """
     nchunks = chunk_max.shape[0]
     # Thread dispatch costs more than the work for small models (and far more on
-    # an oversubscribed machine), and with one thread a parallel launch only costs
-    # (tens of microseconds per step); results are identical either way.
-    serial = B.pos.shape[0] < SERIAL_BELOW or threads == 1
+    # an oversubscribed machine); results are identical either way. (Running the
+    # serial kernels whenever numba has one thread was measured: faster for a
+    # falling 2,500-ball bed, 6 % slower on the settled 10,000-ball B1 bed.)
+    serial = B.pos.shape[0] < SERIAL_BELOW
     for s in range(nsteps):
         if serial:
             pair_forces_serial(B, C, props, dt)

@@ -645,14 +645,13 @@ class Simulation:
             if self.fixed_dt is None:
                 stop = min(stop, (self.step // self.dt_interval + 1) * self.dt_interval)
             stop = min(stop, (self.step // HEALTH_INTERVAL + 1) * HEALTH_INTERVAL)
-            threads = numba.get_num_threads()
             while self.step < stop:
                 if self._needs_build:
                     self._build()
                 done, status = run_cycles(self.balls, self.pairs, self.wall_contacts, self.walls,
                                           self.props, self.gravity, self.dt, self.skin,
                                           1 if first else stop - self.step, self._chunk,
-                                          self._wall_disp, threads)
+                                          self._wall_disp)
                 self.step += done
                 self.time += done * self.dt
                 if first:
