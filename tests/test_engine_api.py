@@ -141,3 +141,14 @@ def test_two_rigid_wall_materials_are_allowed_but_not_for_balls():
     assert sim.contact_properties("grain", "side")["kn"] == 2e4
     with pytest.raises(ConfigError, match="rigid"):
         sim.add_balls([[0.0, 0.0, 0.01]], 1e-3, "side")
+
+
+def test_rigid_material_check_survives_a_restart(tmp_path):
+    sim = Simulation()
+    sim.add_material(Material(name="side", kn=0.0, ks=0.0, mu=0.0))
+    sim.add_material(Material(name="grain", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
+    sim.add_balls([[0.0, 0.0, 0.0]], 1e-3, "grain")
+    sim.save_checkpoint(tmp_path / "c.npz")
+    restored = Simulation.load_checkpoint(tmp_path / "c.npz")
+    with pytest.raises(ConfigError, match="rigid"):
+        restored.add_balls([[0.0, 0.0, 0.01]], 1e-3, "side")

@@ -289,16 +289,12 @@ class Simulation:
     def _rebuild_props(self) -> None:
         n = len(self.materials)
         props = np.zeros((n, n, NPROP))
-        # Pairs of two rigid materials (stiffness 0, e.g. two wall materials) have no
-        # contact law; they are fine as long as no ball-ball contact can need one.
-        self._lawless_pairs = {}
+        self._lawless_pairs = self._find_lawless_pairs()
         for i, ma in enumerate(self.materials):
             for j, mb in enumerate(self.materials):
-                try:
-                    cp = inherit(ma, mb, self.convention)
-                except ConfigError as exc:
-                    self._lawless_pairs[(i, j)] = str(exc)
+                if (i, j) in self._lawless_pairs:
                     continue
+                cp = inherit(ma, mb, self.convention)
                 row = props[i, j]
                 row[P_KN], row[P_KS], row[P_MU] = cp.kn, cp.ks, cp.mu
                 row[P_BETA_N], row[P_BETA_S] = cp.normal_damping_ratio, cp.shear_damping_ratio
@@ -319,6 +315,21 @@ class Simulation:
                     row[names[key]] = value
         self.props = props
         self._check_ball_pairs(np.unique(self.balls.material))
+
+    def _find_lawless_pairs(self) -> dict[tuple[int, int], str]:
+        """Material pairs without a contact law, with the reason.
+
+        Two rigid materials (stiffness 0, e.g. two wall materials) have none; that is
+        fine as long as no ball-ball contact can need one (:meth:`_check_ball_pairs`).
+        """
+        lawless = {}
+        for i, ma in enumerate(self.materials):
+            for j, mb in enumerate(self.materials):
+                try:
+                    inherit(ma, mb, self.convention)
+                except ConfigError as exc:
+                    lawless[(i, j)] = str(exc)
+        return lawless
 
     def _check_ball_pairs(self, ball_materials) -> None:
         """Every pair of materials that balls carry must have a contact law."""
