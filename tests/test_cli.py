@@ -53,3 +53,29 @@ def test_verify_unknown_selection():
     assert p.returncode == 2
     assert "no-such-case" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_demo_runs_the_quick_ring_shear_test(monkeypatch, tmp_path):
+    """``agridem demo`` (what ``make demo`` runs) hands the quick RST of flax at the
+    paper's three stresses to run_ring_shear (stopped there: the run itself is
+    covered by test_rst.py)."""
+    import agridem.lab.ring_shear as ring_shear
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_run(cfg, **kw):
+        seen["cfg"], seen["kw"] = cfg, kw
+        raise Stop
+
+    monkeypatch.setattr(ring_shear, "run_ring_shear", fake_run)
+    from agridem.cli_demo import demo
+
+    with pytest.raises(Stop):
+        demo(out=tmp_path / "demo", material="flax", progress=False)
+    cfg = seen["cfg"]
+    assert cfg.quick and cfg.material == "flax"
+    assert cfg.pressures == (12.5e3, 25e3, 50e3)
+    assert seen["kw"]["out"] == tmp_path / "demo"

@@ -16,9 +16,11 @@ def demo(out: Path = typer.Option(Path("out/demo"), "--out", help="Output direct
          progress: bool = typer.Option(True, "--progress/--no-progress",
                                        help="Show progress bars.")) -> None:
     """Run the quick ring shear test on a residue of the paper (the default small case)."""
-    from agridem.cli_rst import rst
+    from agridem.cli import app
 
-    rst(material=material, k=None, mu=None, pressures="12.5e3,25e3,50e3", particles=None,
-        diameter=None, seed=1, workers=None, out=out, quick=True, displacement=None,
-        shear_speed=None, inertial_number=None, bulk_density=None, particle_density=None,
-        vtk=False, cache_dir=None, progress=progress)
+    # Through the command line of ``rst``, so that every option it has keeps its default.
+    args = ["rst", "--material", material, "--quick", "--pressures", "12.5e3,25e3,50e3",
+            "--seed", "1", "--out", str(out)]
+    if not progress:
+        args.append("--no-progress")
+    app(args, standalone_mode=False)
