@@ -41,7 +41,7 @@ from agridem.engine.contact import (
     law_props,
     linear_law,
 )
-from agridem.engine.geometry import CYLINDER, DISK, PLANE, TRIANGLE, piece_contact
+from agridem.engine.geometry import TRIANGLE, piece_contact
 from agridem.engine.pbond import BONDED, bond_law, bond_props
 
 # Contraction to FMA and reciprocal arithmetic only: no "nnan"/"ninf", so the
@@ -154,6 +154,8 @@ def _pair_chunk(B, C, props, dt, k0, k1):
         ddy = (u2y - u1y) * dt
         ddz = (u2z - u1z) * dt
         twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+        # The wall loop stores the law's result the same way; a shared helper would take
+        # the arrays and cost reference counting per contact (module docstring).
         flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(
             law_props(props, mi, mj), c_cflag[k], c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k],
             c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], gap, nx, ny, nz, ddx, ddy, ddz, twist,

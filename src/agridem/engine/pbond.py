@@ -22,7 +22,6 @@ if TYPE_CHECKING:
     from agridem.engine.materials import Material
 
 from agridem.engine.contact import (
-    F_NORMAL,
     P_PB_COH,
     P_PB_KN,
     P_PB_KS,

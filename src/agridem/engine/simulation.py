@@ -209,7 +209,6 @@ class Simulation:
         self.materials: list[Material] = []
         self.material_names: list[str] = []
         self.pair_overrides: dict[tuple[int, int], dict] = {}
-        self._lawless_pairs: dict[tuple[int, int], str] = {}
         self.props = np.zeros((0, 0, NPROP))
         self.balls = A.empty_balls(0)
         self.pairs = A.empty_pairs(0)
@@ -289,10 +288,10 @@ class Simulation:
     def _rebuild_props(self) -> None:
         n = len(self.materials)
         props = np.zeros((n, n, NPROP))
-        self._lawless_pairs = self._find_lawless_pairs()
+        lawless = self._find_lawless_pairs()
         for i, ma in enumerate(self.materials):
             for j, mb in enumerate(self.materials):
-                if (i, j) in self._lawless_pairs:
+                if (i, j) in lawless:
                     continue
                 cp = inherit(ma, mb, self.convention)
                 row = props[i, j]
@@ -333,9 +332,10 @@ class Simulation:
 
     def _check_ball_pairs(self, ball_materials) -> None:
         """Every pair of materials that balls carry must have a contact law."""
+        lawless = self._find_lawless_pairs()
         for i in ball_materials:
             for j in ball_materials:
-                msg = self._lawless_pairs.get((int(i), int(j)))
+                msg = lawless.get((int(i), int(j)))
                 if msg is not None:
                     raise ConfigError(f"balls of these materials can touch: {msg}")
 

@@ -104,7 +104,6 @@ def load_checkpoint(path):
             sim.material_names.append(m["name"])
         sim.pair_overrides = {tuple(k): v for k, v in meta["pair_overrides"]}
         sim.props = data["props"].copy()
-        sim._lawless_pairs = sim._find_lawless_pairs()
         arrays = {name: data[name] for name in data.files}
         if meta["format_version"] < 2:
             _upgrade_pairs_v1(arrays)
