@@ -74,7 +74,7 @@ def rst(
                                                 "mean radius (m/s); default from the inertial "
                                                 "number target (warns above 1e-3)."),
     inertial_number: Optional[float] = typer.Option(None, "--inertial-number",
-                                                    help="Target inertial number (default 9e-4)."),
+                                                    help="Target inertial number (default 9.7e-4)."),
     bulk_density: Optional[float] = typer.Option(None, "--bulk-density", help="Bulk density of "
                                                  "the deposited specimen (kg/m^3), default 220."),
     particle_density: Optional[float] = typer.Option(None, "--particle-density",

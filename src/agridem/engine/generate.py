@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from agridem.engine.ordering import morton_order
 from agridem.errors import ConfigError
 
 
@@ -123,6 +124,8 @@ def random_positions(rng, region, radius, count: int | None = None,
     or ``packing_fraction`` (solid volume / region volume). Raises ConfigError
     if the target cannot be reached within ``max_attempts`` candidates per ball
     (random sequential addition jams near a packing fraction of 0.38).
+    The balls come in spatial (Morton) order, not insertion order: the engine
+    runs much faster when neighbours have nearby numbers (``engine.ordering``).
     """
     rmin, rmax = (float(radius), float(radius)) if np.isscalar(radius) else map(float, radius)
     if not 0 < rmin <= rmax:
@@ -174,7 +177,8 @@ def random_positions(rng, region, radius, count: int | None = None,
         if attempts > max_attempts * max(count, 1):
             raise ConfigError(f"random insertion placed {n} of {count} balls in {region}: "
                               "the region is too full; enlarge it or insert fewer balls")
-    return out, out_r
+    order = morton_order(out, 2.0 * rmax)
+    return out[order], out_r[order]
 
 
 def lattice_positions(region, radius: float, spacing: float | None = None) -> np.ndarray:

@@ -52,55 +52,65 @@ def _general_rule(x, y, z, qx, qy, qz, radius):
     return dx * inv, dy * inv, dz * inv, dist - radius, True
 
 
+@njit(cache=True, inline="always")
+def piece_row(geom, p):
+    """Row ``p`` of the piece geometry as a tuple of scalars (for :func:`piece_contact`)."""
+    return (geom[p, 0], geom[p, 1], geom[p, 2], geom[p, 3], geom[p, 4], geom[p, 5],
+            geom[p, 6], geom[p, 7], geom[p, 8], geom[p, 9], geom[p, 10], geom[p, 11])
+
+
 @njit(cache=True)
-def piece_contact(ptype, geom, p, flags, x, y, z, radius):
-    """Closest point of piece ``p`` (row ``p`` of ``geom``) to a ball.
+def piece_contact(ptype, g, flags, x, y, z, radius):
+    """Closest point of a piece to a ball; ``g`` is the piece's row (:func:`piece_row`).
 
     Returns ``(qx, qy, qz, nx, ny, nz, gap, feature, valid)``; ``valid`` is false
     when the ball is on the inactive side or the geometry is degenerate.
+    Scalars in and out: an array argument would cost atomic reference counting
+    per call, which stops the wall-contact loop from scaling over threads.
     """
+    g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11 = g
     two_sided = (flags & TWO_SIDED) != 0
     if ptype == PLANE:
-        s = (x - geom[p, 0]) * geom[p, 3] + (y - geom[p, 1]) * geom[p, 4] + (z - geom[p, 2]) * geom[p, 5]
+        s = (x - g0) * g3 + (y - g1) * g4 + (z - g2) * g5
         sign = 1.0
         if two_sided and s < 0.0:
             sign = -1.0
         # One-sided: n = -N even when the centre has crossed the plane (A-3).
-        qx = x - s * geom[p, 3]
-        qy = y - s * geom[p, 4]
-        qz = z - s * geom[p, 5]
-        return qx, qy, qz, -sign * geom[p, 3], -sign * geom[p, 4], -sign * geom[p, 5], sign * s - radius, 0, True
+        qx = x - s * g3
+        qy = y - s * g4
+        qz = z - s * g5
+        return qx, qy, qz, -sign * g3, -sign * g4, -sign * g5, sign * s - radius, 0, True
     if ptype == DISK:
-        s = (x - geom[p, 0]) * geom[p, 3] + (y - geom[p, 1]) * geom[p, 4] + (z - geom[p, 2]) * geom[p, 5]
+        s = (x - g0) * g3 + (y - g1) * g4 + (z - g2) * g5
         if s < 0.0 and not two_sided:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
-        px = x - s * geom[p, 3]
-        py = y - s * geom[p, 4]
-        pz = z - s * geom[p, 5]
-        rx = px - geom[p, 0]
-        ry = py - geom[p, 1]
-        rz = pz - geom[p, 2]
+        px = x - s * g3
+        py = y - s * g4
+        pz = z - s * g5
+        rx = px - g0
+        ry = py - g1
+        rz = pz - g2
         rho = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if geom[p, 6] <= rho <= geom[p, 7]:
+        if g6 <= rho <= g7:
             sign = 1.0 if s >= 0.0 else -1.0
-            return px, py, pz, -sign * geom[p, 3], -sign * geom[p, 4], -sign * geom[p, 5], abs(s) - radius, 0, True
+            return px, py, pz, -sign * g3, -sign * g4, -sign * g5, abs(s) - radius, 0, True
         if rho == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
-        rim = geom[p, 7] if rho > geom[p, 7] else geom[p, 6]
+        rim = g7 if rho > g7 else g6
         f = rim / rho
-        qx = geom[p, 0] + rx * f
-        qy = geom[p, 1] + ry * f
-        qz = geom[p, 2] + rz * f
+        qx = g0 + rx * f
+        qy = g1 + ry * f
+        qz = g2 + rz * f
         nx, ny, nz, gap, ok = _general_rule(x, y, z, qx, qy, qz, radius)
         return qx, qy, qz, nx, ny, nz, gap, 1, ok
     if ptype == CYLINDER:
-        ax = x - geom[p, 0]
-        ay = y - geom[p, 1]
-        az = z - geom[p, 2]
-        h = ax * geom[p, 3] + ay * geom[p, 4] + az * geom[p, 5]
-        rx = ax - h * geom[p, 3]
-        ry = ay - h * geom[p, 4]
-        rz = az - h * geom[p, 5]
+        ax = x - g0
+        ay = y - g1
+        az = z - g2
+        h = ax * g3 + ay * g4 + az * g5
+        rx = ax - h * g3
+        ry = ay - h * g4
+        rz = az - h * g5
         r = math.sqrt(rx * rx + ry * ry + rz * rz)
         if r == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
@@ -109,26 +119,26 @@ def piece_contact(ptype, geom, p, flags, x, y, z, radius):
         er_z = rz / r
         # An inner-surface ball whose centre has crossed the surface keeps n = +e_r,
         # so it is pushed back in (A-3).
-        side = geom[p, 9]
-        hc = min(max(h, geom[p, 7]), geom[p, 8])
-        qx = geom[p, 0] + hc * geom[p, 3] + geom[p, 6] * er_x
-        qy = geom[p, 1] + hc * geom[p, 4] + geom[p, 6] * er_y
-        qz = geom[p, 2] + hc * geom[p, 5] + geom[p, 6] * er_z
+        side = g9
+        hc = min(max(h, g7), g8)
+        qx = g0 + hc * g3 + g6 * er_x
+        qy = g1 + hc * g4 + g6 * er_y
+        qz = g2 + hc * g5 + g6 * er_z
         if hc == h:
             if side > 0.0:
-                return qx, qy, qz, er_x, er_y, er_z, geom[p, 6] - r - radius, 0, True
-            return qx, qy, qz, -er_x, -er_y, -er_z, r - geom[p, 6] - radius, 0, True
+                return qx, qy, qz, er_x, er_y, er_z, g6 - r - radius, 0, True
+            return qx, qy, qz, -er_x, -er_y, -er_z, r - g6 - radius, 0, True
         nx, ny, nz, gap, ok = _general_rule(x, y, z, qx, qy, qz, radius)
         return qx, qy, qz, nx, ny, nz, gap, 1, ok
     # TRIANGLE
-    s = (x - geom[p, 0]) * geom[p, 9] + (y - geom[p, 1]) * geom[p, 10] + (z - geom[p, 2]) * geom[p, 11]
+    s = (x - g0) * g9 + (y - g1) * g10 + (z - g2) * g11
     if s < 0.0 and not two_sided:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, False
     qx, qy, qz, feature = closest_point_triangle(
-        x, y, z, geom[p, 0], geom[p, 1], geom[p, 2], geom[p, 3], geom[p, 4], geom[p, 5], geom[p, 6], geom[p, 7], geom[p, 8]
+        x, y, z, g0, g1, g2, g3, g4, g5, g6, g7, g8
     )
     if feature == FEATURE_FACE:
         sign = 1.0 if s >= 0.0 else -1.0
-        return qx, qy, qz, -sign * geom[p, 9], -sign * geom[p, 10], -sign * geom[p, 11], abs(s) - radius, 0, True
+        return qx, qy, qz, -sign * g9, -sign * g10, -sign * g11, abs(s) - radius, 0, True
     nx, ny, nz, gap, ok = _general_rule(x, y, z, qx, qy, qz, radius)
     return qx, qy, qz, nx, ny, nz, gap, feature, ok

@@ -41,7 +41,7 @@ from agridem.engine.contact import (
     law_props,
     linear_law,
 )
-from agridem.engine.geometry import TRIANGLE, piece_contact
+from agridem.engine.geometry import TRIANGLE, piece_contact, piece_row
 from agridem.engine.pbond import BONDED, bond_law, bond_props
 
 # Contraction to FMA and reciprocal arithmetic only: no "nnan"/"ninf", so the
@@ -224,109 +224,105 @@ def _bond_moments(row_ptr, col_ptr, col_idx, bstate, nold, mbt, mbb, i, tx, ty, 
 
 
 @njit(cache=True, inline="always")
-def _wall_point_velocity(Wl, w, x, y, z):
-    cx = x - Wl.center[w, 0]
-    cy = y - Wl.center[w, 1]
-    cz = z - Wl.center[w, 2]
-    s0 = Wl.spin[w, 0]
-    s1 = Wl.spin[w, 1]
-    s2 = Wl.spin[w, 2]
-    return (Wl.velocity[w, 0] + s1 * cz - s2 * cy,
-            Wl.velocity[w, 1] + s2 * cx - s0 * cz,
-            Wl.velocity[w, 2] + s0 * cy - s1 * cx)
-
-
-@njit(cache=True, inline="always")
-def _shares_vertices(Wl, p_a, p_b, feature_a):
-    """Does facet ``p_b`` contain the edge or vertex ``feature_a`` of facet ``p_a``?"""
+def _shares_vertices(a0, a1, a2, b0, b1, b2, feature_a):
+    """Does facet b (vertex ids ``b0..b2``) contain the edge or vertex ``feature_a`` of
+    facet a (vertex ids ``a0..a2``)?"""
     if feature_a >= 4:
-        v = Wl.pvid[p_a, feature_a - 4]
-        return Wl.pvid[p_b, 0] == v or Wl.pvid[p_b, 1] == v or Wl.pvid[p_b, 2] == v
-    va = Wl.pvid[p_a, feature_a - 1]
-    vb = Wl.pvid[p_a, feature_a % 3]
+        v = a0 if feature_a == 4 else (a1 if feature_a == 5 else a2)
+        return b0 == v or b1 == v or b2 == v
+    # Edges 1, 2, 3 = AB, BC, CA.
+    va = a0 if feature_a == 1 else (a1 if feature_a == 2 else a2)
+    vb = a1 if feature_a == 1 else (a2 if feature_a == 2 else a0)
     hit = 0
-    for c in range(3):
-        if Wl.pvid[p_b, c] == va or Wl.pvid[p_b, c] == vb:
+    for v in (b0, b1, b2):
+        if v == va or v == vb:
             hit += 1
     return hit == 2
 
 
 @njit(cache=True, inline="always")
-def _same_point(WC, a, b, radius):
-    d = (abs(WC.q[a, 0] - WC.q[b, 0]) + abs(WC.q[a, 1] - WC.q[b, 1])
-         + abs(WC.q[a, 2] - WC.q[b, 2]))
-    scale = abs(WC.q[a, 0]) + abs(WC.q[a, 1]) + abs(WC.q[a, 2])
-    return d <= 1e-12 * radius + 1e-15 * scale
+def _same_point(ax, ay, az, bx, by, bz, radius):
+    d = abs(ax - bx) + abs(ay - by) + abs(az - bz)
+    return d <= 1e-12 * radius + 1e-15 * (abs(ax) + abs(ay) + abs(az))
 
 
 @njit(cache=True)
-def _resolve_facets(WC, Wl, props, mat, b0, b1, radius):
+def _resolve_facets(piece, feature, keep, cflag, q, fs, fn, nold, ptype, pwall, pvid, b0, b1,
+                    radius):
     """One contact per closest point of a mesh wall (physics.md 1.1, A-4).
 
-    Within one ball's candidates ``b0:b1`` (``feature < 0`` marks a facet the ball
-    is behind): an edge or vertex contact is dropped when a facet of the same wall
-    that contains that edge/vertex has a different closest point (which is then
-    nearer, so the edge/vertex is no local minimum of the distance to the surface);
-    contacts of one wall with the same closest point are merged into one, keeping
-    the one with history, else the lowest index. The decisions use the geometry
-    only, so they do not depend on the order of the candidates. When a contact
-    with history is dropped, its state moves to the nearest surviving contact of
-    that wall without history (the law then rotates it into the new plane).
+    Within one ball's wall candidates ``b0:b1`` (arrays of the wall-contact table;
+    ``feature < 0`` marks a facet the ball is behind): an edge or vertex contact
+    is dropped when a facet of the same wall that contains that edge/vertex has a
+    different closest point (which is then nearer, so the edge/vertex is no local
+    minimum of the distance to the surface); contacts of one wall with the same
+    closest point are merged into one, keeping the one with history, else the
+    lowest index. The decisions use the geometry only, so they do not depend on
+    the order of the candidates. When a contact with history is dropped, its
+    state moves to the nearest surviving contact of that wall without history
+    (the law then rotates it into the new plane).
+    Arrays, not the table tuples, are passed: a tuple costs a reference-count
+    update of every member per call.
     """
     # Pass 1: feature contacts that are not local minima (keep 1 -> 2).
     for a in range(b0, b1):
-        pa = WC.piece[a]
-        fa = WC.feature[a]
-        if WC.keep[a] == 0 or Wl.ptype[pa] != TRIANGLE or fa <= 0:
+        pa = piece[a]
+        fa = feature[a]
+        if keep[a] == 0 or ptype[pa] != TRIANGLE or fa <= 0:
             continue
-        wa = Wl.pwall[pa]
+        wa = pwall[pa]
         for b in range(b0, b1):
-            pb = WC.piece[b]
-            if (b == a or WC.feature[b] < 0 or Wl.ptype[pb] != TRIANGLE
-                    or Wl.pwall[pb] != wa):
+            pb = piece[b]
+            if b == a or feature[b] < 0 or ptype[pb] != TRIANGLE or pwall[pb] != wa:
                 continue
-            if _shares_vertices(Wl, pa, pb, fa) and not _same_point(WC, a, b, radius):
-                WC.keep[a] = 2
+            if (_shares_vertices(pvid[pa, 0], pvid[pa, 1], pvid[pa, 2], pvid[pb, 0],
+                                 pvid[pb, 1], pvid[pb, 2], fa)
+                    and not _same_point(q[a, 0], q[a, 1], q[a, 2], q[b, 0], q[b, 1], q[b, 2],
+                                        radius)):
+                keep[a] = 2
                 break
     # Pass 2: duplicates among the survivors (keep 1 -> 3); priority: history, then index.
     for a in range(b0, b1):
-        pa = WC.piece[a]
-        if WC.keep[a] != 1 or Wl.ptype[pa] != TRIANGLE:
+        pa = piece[a]
+        if keep[a] != 1 or ptype[pa] != TRIANGLE:
             continue
-        wa = Wl.pwall[pa]
-        a_hist = (WC.cflag[a] & F_ACTIVE) != 0
+        wa = pwall[pa]
+        a_hist = (cflag[a] & F_ACTIVE) != 0
         for b in range(b0, b1):
-            pb = WC.piece[b]
-            if (b == a or (WC.keep[b] != 1 and WC.keep[b] != 3) or Wl.ptype[pb] != TRIANGLE
-                    or Wl.pwall[pb] != wa or not _same_point(WC, a, b, radius)):
+            pb = piece[b]
+            if (b == a or (keep[b] != 1 and keep[b] != 3) or ptype[pb] != TRIANGLE
+                    or pwall[pb] != wa
+                    or not _same_point(q[a, 0], q[a, 1], q[a, 2], q[b, 0], q[b, 1], q[b, 2],
+                                       radius)):
                 continue
-            b_hist = (WC.cflag[b] & F_ACTIVE) != 0
+            b_hist = (cflag[b] & F_ACTIVE) != 0
             if (b_hist and not a_hist) or (a_hist == b_hist and b < a):
-                WC.keep[a] = 3
+                keep[a] = 3
                 break
     # Pass 3: hand the history of dropped contacts on, then drop them.
     for a in range(b0, b1):
-        if WC.keep[a] < 2:
+        if keep[a] < 2:
             continue
-        if WC.cflag[a] & F_ACTIVE:
-            wa = Wl.pwall[WC.piece[a]]
+        if cflag[a] & F_ACTIVE:
+            wa = pwall[piece[a]]
             best = -1
             dbest = 0.0
             for b in range(b0, b1):
-                if (WC.keep[b] != 1 or (WC.cflag[b] & F_ACTIVE) != 0
-                        or Wl.ptype[WC.piece[b]] != TRIANGLE or Wl.pwall[WC.piece[b]] != wa):
+                if (keep[b] != 1 or (cflag[b] & F_ACTIVE) != 0
+                        or ptype[piece[b]] != TRIANGLE or pwall[piece[b]] != wa):
                     continue
-                d = ((WC.q[a, 0] - WC.q[b, 0]) ** 2 + (WC.q[a, 1] - WC.q[b, 1]) ** 2
-                     + (WC.q[a, 2] - WC.q[b, 2]) ** 2)
+                d = ((q[a, 0] - q[b, 0]) ** 2 + (q[a, 1] - q[b, 1]) ** 2
+                     + (q[a, 2] - q[b, 2]) ** 2)
                 if best < 0 or d < dbest:
                     best = b
                     dbest = d
             if best >= 0:
-                WC.fs[best, :] = WC.fs[a, :]
-                WC.fn[best] = WC.fn[a]
-                WC.nold[best, :] = WC.nold[a, :]
-                WC.cflag[best] = WC.cflag[a]
-        WC.keep[a] = 0
+                for d in range(3):
+                    fs[best, d] = fs[a, d]
+                    nold[best, d] = nold[a, d]
+                fn[best] = fn[a]
+                cflag[best] = cflag[a]
+        keep[a] = 0
 
 
 @njit(cache=True, inline="always")
@@ -420,6 +416,12 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
     w_ptype = Wl.ptype
     w_geom = Wl.geom
     w_pflags = Wl.pflags
+    w_pwall = Wl.pwall
+    w_pvid = Wl.pvid
+    wl_material = Wl.material
+    wl_center = Wl.center
+    wl_velocity = Wl.velocity
+    wl_spin = Wl.spin
     n = b_pos.shape[0]
     has_moment = c_mbb.shape[0] == c_pi.shape[0] and c_pi.shape[0] > 0
     dmax = 0.0
@@ -462,10 +464,11 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
             z = b_pos[i, 2]
             r = b_radius[i]
             kept_facets = 0
+            mi = b_material[i]
             for k in range(w0, w1):
                 pc = w_piece[k]
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
-                    w_ptype[pc], w_geom, pc, w_pflags[pc], x, y, z, r)
+                    w_ptype[pc], piece_row(w_geom, pc), w_pflags[pc], x, y, z, r)
                 w_q[k, 0] = qx
                 w_q[k, 1] = qy
                 w_q[k, 2] = qz
@@ -474,18 +477,19 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 w_nrm[k, 2] = nz
                 w_gap[k] = gap
                 w_feature[k] = feat if ok else -1
-                rgap = props[b_material[i], Wl.material[Wl.pwall[pc]], P_RGAP]
+                rgap = props[mi, wl_material[w_pwall[pc]], P_RGAP]
                 w_keep[k] = 1 if (ok and gap <= rgap) else 0
                 if w_ptype[pc] == TRIANGLE and w_keep[k] == 1:
                     kept_facets += 1
             # With at most one facet in reach there is nothing to resolve: a facet that
             # would make an edge/vertex contact redundant is nearer, so it is in reach too.
             if kept_facets >= 2:
-                _resolve_facets(WC, Wl, props, b_material[i], w0, w1, r)
+                _resolve_facets(w_piece, w_feature, w_keep, w_cflag, w_q, w_fs, w_fn, w_nold,
+                                w_ptype, w_pwall, w_pvid, w0, w1, r)
             for k in range(w0, w1):
                 pc = w_piece[k]
-                w = Wl.pwall[pc]
-                pw = law_props(props, b_material[i], Wl.material[w])
+                w = w_pwall[pc]
+                pw = law_props(props, mi, wl_material[w])
                 if w_keep[k] == 0:
                     if w_cflag[k] != 0:
                         w_cflag[k] = 0
@@ -511,9 +515,17 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 u1x = b_vel[i, 0] + a * (w0y * nz - w0z * ny)
                 u1y = b_vel[i, 1] + a * (w0z * nx - w0x * nz)
                 u1z = b_vel[i, 2] + a * (w0x * ny - w0y * nx)
-                u2x, u2y, u2z = _wall_point_velocity(Wl, w, cx, cy, cz)
-                twist = 0.5 * ((w0x + Wl.spin[w, 0]) * nx + (w0y + Wl.spin[w, 1]) * ny
-                               + (w0z + Wl.spin[w, 2]) * nz) * dt
+                # Velocity of the wall's material point at the contact point.
+                s0 = wl_spin[w, 0]
+                s1 = wl_spin[w, 1]
+                s2 = wl_spin[w, 2]
+                rcx = cx - wl_center[w, 0]
+                rcy = cy - wl_center[w, 1]
+                rcz = cz - wl_center[w, 2]
+                u2x = wl_velocity[w, 0] + s1 * rcz - s2 * rcy
+                u2y = wl_velocity[w, 1] + s2 * rcx - s0 * rcz
+                u2z = wl_velocity[w, 2] + s0 * rcy - s1 * rcx
+                twist = 0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt
                 flag, sx, sy, sz, fn, e_slip, e_dash, gx, gy, gz = linear_law(
                     pw, w_cflag[k], w_fs[k, 0], w_fs[k, 1], w_fs[k, 2], w_fn[k], w_nold[k, 0],
                     w_nold[k, 1], w_nold[k, 2], gap, nx, ny, nz, (u2x - u1x) * dt,
@@ -622,6 +634,19 @@ def update_wall_geometry(Wl):
         if t != TRIANGLE:
             for a in range(6, 12):
                 out[a] = ref[a]
+
+
+@njit(cache=True)
+def store_key_points(Wl):
+    """Record every wall key point's current position (at a neighbour build)."""
+    for k in range(Wl.kp_wall.shape[0]):
+        w = Wl.kp_wall[k]
+        vx, vy, vz = quat_rotate(Wl.quat[w], Wl.kp_ref[k, 0] - Wl.center_ref[w, 0],
+                                 Wl.kp_ref[k, 1] - Wl.center_ref[w, 1],
+                                 Wl.kp_ref[k, 2] - Wl.center_ref[w, 2])
+        Wl.kp_build[k, 0] = Wl.center[w, 0] + vx
+        Wl.kp_build[k, 1] = Wl.center[w, 1] + vy
+        Wl.kp_build[k, 2] = Wl.center[w, 2] + vz
 
 
 @njit(cache=True)

@@ -17,12 +17,16 @@ import numpy as np
 from numba import njit, prange
 
 from agridem.engine.arrays import Balls, Pairs, WallContacts, Walls
-from agridem.engine.geometry import TRIANGLE, piece_contact
+from agridem.engine.geometry import TRIANGLE, piece_contact, piece_row
 from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION
 
 # Rows per parallel task: the row kernels take whole tables as arguments, and
 # passing those per row would cost more than the work.
 ROWS = 256
+# Candidates per ball kept by the counting pass (monosized balls with the default
+# skin have at most 12 ball and a few wall candidates): when no row is longer, the
+# rows are copied from this scratch instead of searching a second time.
+ROW_CAP = 16
 
 
 @njit(cache=True)
@@ -99,19 +103,20 @@ def _sort_row(a, lo, hi):
 
 @njit(cache=True, parallel=True)
 def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old, row_ptr,
-               pj):
-    """Count (``pj`` empty) or fill (``row_ptr`` given) the candidate rows."""
+               pj, scratch):
+    """Count (``pj`` empty; the first ``ROW_CAP`` of each row go to ``scratch``) or
+    fill (``row_ptr`` given) the candidate rows."""
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     for c in prange((n + ROWS - 1) // ROWS):
         _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                         row_ptr, pj, c * ROWS, min(n, (c + 1) * ROWS), counts)
+                         row_ptr, pj, scratch, c * ROWS, min(n, (c + 1) * ROWS), counts)
     return counts
 
 
 @njit(cache=True)
 def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                     row_ptr, pj, r0, r1, counts):
+                     row_ptr, pj, scratch, r0, r1, counts):
     for i in range(r0, r1):
         fill = pj.shape[0] > 0
         has_bonds = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
@@ -138,6 +143,8 @@ def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, m
                         if ex * ex + ey * ey + ez * ez < reach * reach:
                             if fill:
                                 pj[base + cnt] = j
+                            elif cnt < ROW_CAP:
+                                scratch[i, cnt] = j
                             cnt += 1
         if has_bonds and i < old.row_ptr.shape[0] - 1:
             # An intact bond keeps its pair in the list however far it stretches.
@@ -146,10 +153,24 @@ def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, m
                 if old.bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
                     if fill:
                         pj[base + cnt] = j
+                    elif cnt < ROW_CAP:
+                        scratch[i, cnt] = j
                     cnt += 1
         if fill:
             _sort_row(pj, base, base + cnt)
         counts[i] = cnt
+
+
+@njit(cache=True, parallel=True)
+def _rows_from_scratch(scratch, row_ptr, out):
+    """Fill the rows from the counting pass's scratch (every row fits in it), sorted."""
+    n = row_ptr.shape[0] - 1
+    for c in prange((n + ROWS - 1) // ROWS):
+        for i in range(c * ROWS, min(n, (c + 1) * ROWS)):
+            b = row_ptr[i]
+            for q in range(row_ptr[i + 1] - b):
+                out[b + q] = scratch[i, q]
+            _sort_row(out, b, row_ptr[i + 1])
 
 
 @njit(cache=True, parallel=True)
@@ -274,14 +295,18 @@ def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs
     spos = B.pos[order]
     srad = B.radius[order]
     row_ptr = np.zeros(n + 1, np.int64)
+    scratch = np.empty((n, ROW_CAP), np.int32)
     counts = _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                        row_ptr, np.zeros(0, np.int32))
+                        row_ptr, np.zeros(0, np.int32), scratch)
     row_ptr[1:] = np.cumsum(counts)
     m = int(row_ptr[-1])
     new = empty_pairs(n, m, bonds)
     new.row_ptr[:] = row_ptr
-    _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old, row_ptr,
-               new.pj)
+    if counts.max() <= ROW_CAP:
+        _rows_from_scratch(scratch, row_ptr, new.pj)
+    else:
+        _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
+                   row_ptr, new.pj, scratch)
     _merge_pairs(old, new, dropped)
     col_ptr, col_idx = _reverse_index(new.pj, n)
     new = new._replace(col_ptr=col_ptr, col_idx=col_idx)
@@ -343,20 +368,25 @@ def _facet_grid(Wl, reach, cs):
 
 
 @njit(cache=True, parallel=True)
-def _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece):
+def _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch):
+    """Count (``piece`` empty; first ``ROW_CAP`` to ``scratch``) or fill the rows.
+
+    ``analytic`` lists the pieces that are not triangles (every ball tests them);
+    triangles come from the facet grid.
+    """
     n = B.pos.shape[0]
     counts = np.zeros(n, np.int64)
     for c in prange((n + ROWS - 1) // ROWS):
-        _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, c * ROWS,
-                  min(n, (c + 1) * ROWS), counts)
+        _wall_rows_range(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece,
+                         scratch, c * ROWS, min(n, (c + 1) * ROWS), counts)
     return counts
 
 
 @njit(cache=True)
-def _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, r0, r1, counts):
+def _wall_rows_range(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece,
+                     scratch, r0, r1, counts):
     for i in range(r0, r1):
         fill = piece.shape[0] > 0
-        npieces = Wl.ptype.shape[0]
         has_tri = items.shape[0] > 0
         x = B.pos[i, 0]
         y = B.pos[i, 1]
@@ -364,33 +394,30 @@ def _wall_rows_range(B, Wl, margin, lo, cs, dims, start, items, row_ptr, piece, 
         r = B.radius[i]
         cnt = 0
         base = row_ptr[i] if fill else 0
-        for p in range(npieces):
-            if Wl.ptype[p] == TRIANGLE:
-                continue
-            _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], Wl.geom, p, Wl.pflags[p],
-                                                         x, y, z, r)
+        for p in analytic:
+            _, _, _, _, _, _, gap, _, ok = piece_contact(Wl.ptype[p], piece_row(Wl.geom, p),
+                                                         Wl.pflags[p], x, y, z, r)
             if ok and gap < margin:
                 if fill:
                     piece[base + cnt] = p
+                elif cnt < ROW_CAP:
+                    scratch[i, cnt] = p
                 cnt += 1
         if has_tri:
-            inside = True
-            cidx = np.empty(3, np.int64)
-            for d in range(3):
-                v = B.pos[i, d]
-                cd = int(math.floor((v - lo[d]) / cs))
-                if cd < 0 or cd >= dims[d]:
-                    inside = False
-                cidx[d] = cd
-            if inside:
-                c = (cidx[2] * dims[1] + cidx[1]) * dims[0] + cidx[0]
+            c0 = int(math.floor((x - lo[0]) / cs))
+            c1 = int(math.floor((y - lo[1]) / cs))
+            c2 = int(math.floor((z - lo[2]) / cs))
+            if 0 <= c0 < dims[0] and 0 <= c1 < dims[1] and 0 <= c2 < dims[2]:
+                c = (c2 * dims[1] + c1) * dims[0] + c0
                 for q in range(start[c], start[c + 1]):
                     p = items[q]
-                    _, _, _, _, _, _, gap, _, ok = piece_contact(TRIANGLE, Wl.geom, p,
-                                                                 Wl.pflags[p], x, y, z, r)
+                    _, _, _, _, _, _, gap, _, ok = piece_contact(
+                        TRIANGLE, piece_row(Wl.geom, p), Wl.pflags[p], x, y, z, r)
                     if ok and gap < margin:
                         if fill:
                             piece[base + cnt] = p
+                        elif cnt < ROW_CAP:
+                            scratch[i, cnt] = p
                         cnt += 1
         if fill:
             _sort_row(piece, base, base + cnt)
@@ -457,11 +484,17 @@ def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,
         cs *= 2.0
         lo, dims, start, items = _facet_grid(Wl, reach, cs)
     row_ptr = np.zeros(n + 1, np.int64)
-    counts = _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr,
-                        np.zeros(0, np.int32))
+    scratch = np.empty((n, ROW_CAP), np.int32)
+    analytic = np.flatnonzero(Wl.ptype != TRIANGLE)
+    counts = _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr,
+                        np.zeros(0, np.int32), scratch)
     row_ptr[1:] = np.cumsum(counts)
     new = empty_wall_contacts(n, int(row_ptr[-1]))
     new.row_ptr[:] = row_ptr
-    _wall_rows(B, Wl, margin, lo, cs, dims, start, items, row_ptr, new.piece)
+    if counts.max() <= ROW_CAP:
+        _rows_from_scratch(scratch, row_ptr, new.piece)
+    else:
+        _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, new.piece,
+                   scratch)
     _merge_wall_contacts(old, new, dropped)
     return new

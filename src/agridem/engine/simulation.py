@@ -39,7 +39,7 @@ from agridem.engine.contact import (
     P_PB_RMUL,
     P_RGAP,
 )
-from agridem.engine.kernels import chunk_buffer, run_cycles, update_wall_geometry
+from agridem.engine.kernels import chunk_buffer, run_cycles, store_key_points, update_wall_geometry
 from agridem.engine.materials import CONVENTIONS, Material, inherit
 from agridem.engine import monitors as M
 from agridem.engine.neighbor import build_pairs, build_wall_contacts
@@ -401,6 +401,28 @@ class Simulation:
         self.wall_contacts = A.empty_wall_contacts(self.n_balls, 0)
         self._needs_build = True
 
+    def sort_balls(self, cell: float | None = None) -> np.ndarray:
+        """Renumber the balls in spatial order (Morton curve); all contact history is kept.
+
+        Neighbouring balls then sit together in memory, which makes every cycle
+        faster (much faster with several threads) when the balls were numbered
+        randomly, e.g. by random insertion. Ball ids change: new ball ``k`` is old
+        ball ``order[k]`` of the returned ``order``; anything that keeps ball ids
+        (monitors, selections) must map them. ``cell`` defaults to the largest
+        diameter.
+        """
+        from agridem.engine.ordering import morton_order, permute_state
+
+        if self.n_balls == 0:
+            return np.zeros(0, np.int64)
+        size = float(cell) if cell is not None else 2.0 * float(self.balls.radius.max())
+        if not size > 0:
+            raise ConfigError(f"cell = {cell} must be > 0 m")
+        order = morton_order(self.balls.pos, size)
+        self.balls, self.pairs, self.wall_contacts = permute_state(
+            self.balls, self.pairs, self.wall_contacts, order)
+        return order
+
     def fix(self, ids, translation=True, rotation=True) -> None:
         """Freeze velocity components (PFC ``ball fix``): forces no longer change them."""
         bits = (7 if translation else 0) | (56 if rotation else 0)
@@ -564,21 +586,10 @@ class Simulation:
             self.ledger.broken_shear += int(dropped[:, 5].sum())
         self.balls.pos_build[:] = self.balls.pos
         update_wall_geometry(self.walls)
-        from agridem.engine.kernels import wall_key_displacement  # noqa: F401
-
-        self._refresh_key_points()
+        store_key_points(self.walls)
         self._wall_disp[0] = 0.0
         self._needs_build = False
         self.n_builds = getattr(self, "n_builds", 0) + 1
-
-    def _refresh_key_points(self) -> None:
-        from agridem.engine.kernels import quat_rotate
-
-        w = self.walls
-        for k in range(len(w.kp_wall)):
-            i = w.kp_wall[k]
-            v = w.kp_ref[k] - w.center_ref[i]
-            w.kp_build[k] = w.center[i] + np.array(quat_rotate(w.quat[i], v[0], v[1], v[2]))
 
     def rebuild_neighbours(self) -> None:
         """Rebuild the candidate lists now, carrying all contact history over.

@@ -90,7 +90,7 @@ SIDE = "side"
 
 #: Bumped whenever the specimen-preparation procedure changes, so that cached
 #: specimens from an older procedure are not reused.
-SPECIMEN_PROCEDURE = 1
+SPECIMEN_PROCEDURE = 2
 
 _TRIANGULAR_FILL = {"triangular": 0.5, "rectangular": 1.0}
 
@@ -193,7 +193,7 @@ class RingShearConfig:
     # shearing
     shear_displacement: float = 0.100
     residual_window: tuple[float, float] = (0.060, 0.100)
-    inertial_number_target: float = 9e-4
+    inertial_number_target: float = 9.7e-4
     inertial_number_limit: float = 1e-3
     shear_band_diameters: float = 10.0
     shear_speed: float | None = None
@@ -577,6 +577,9 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
         raise SimulationError("specimen settling with the test damping did not reach the "
                               f"equilibrium ratio {cfg.equilibrium_ratio} in 1e6 steps")
     packing = specimen_packing(sim.balls.pos, sim.balls.radius, cfg)
+    # Deposition reshuffles the balls; numbering them in space again keeps the many
+    # shearing cycles fast (engine.ordering).
+    sim.sort_balls()
     ztop = float((sim.balls.pos[:, 2] + sim.balls.radius).max())
     add_top_platen(sim, cfg, ztop + cfg.ridge_height + 0.1 * cfg.diameter)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -815,6 +818,10 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
             if writer is not None:
                 target = min(target, next_snap)
             n = int(math.ceil((target - disp) / (omega * cfg.r_mean * sim.dt))) if sim.dt > 0 else 1
+            if sim.fixed_dt is None:
+                # Stop where the automatic timestep is refreshed, so the step count that
+                # reaches the target is computed with the dt that runs it.
+                n = min(n, sim.dt_interval - sim.step % sim.dt_interval)
             sim.run(max(1, min(n, 20_000)))
     finally:
         sim.remove_callback(cb)

@@ -1,0 +1,95 @@
+"""Spatial ordering of the balls (renumbering for memory locality).
+
+The kernels walk the balls and the candidate pairs in index order. When ball
+numbers follow space, a ball's neighbours sit nearby in memory, and each thread
+of the parallel passes works on a compact region whose data stays in its own
+cache. Randomly numbered balls (random insertion) make every neighbour access a
+cache miss and every step move data between cores: measured on the 9,680-ball
+ring shear specimen with two threads, renumbering halved the time per cycle.
+
+:func:`morton_order` gives the permutation (Morton / Z-order curve over cells
+about one diameter wide); :func:`permute_state` renumbers the balls and carries
+every contact's history (ball-ball pairs, bonds, ball-wall contacts) along.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from agridem.engine import arrays as A
+
+
+def _spread_bits(v: np.ndarray) -> np.ndarray:
+    """Insert two zero bits between the low 21 bits of ``v`` (for 3-D Morton keys)."""
+    v = v.astype(np.uint64) & np.uint64(0x1FFFFF)
+    v = (v | (v << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+    v = (v | (v << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+    v = (v | (v << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+    v = (v | (v << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+    v = (v | (v << np.uint64(2))) & np.uint64(0x1249249249249249)
+    return v
+
+
+def morton_order(pos: np.ndarray, cell: float) -> np.ndarray:
+    """Stable permutation that sorts ``pos`` along a Morton curve over cubes of side ``cell``."""
+    if len(pos) == 0:
+        return np.zeros(0, np.int64)
+    c = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
+    key = _spread_bits(c[:, 0]) | (_spread_bits(c[:, 1]) << np.uint64(1)) | (
+        _spread_bits(c[:, 2]) << np.uint64(2))
+    return np.argsort(key, kind="stable")
+
+
+def _csr(rows: np.ndarray, n: int) -> np.ndarray:
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=ptr[1:])
+    return ptr
+
+
+def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
+                  order: np.ndarray) -> tuple[A.Balls, A.Pairs, A.WallContacts]:
+    """Renumber the balls so that new ball ``k`` is old ball ``order[k]``.
+
+    Contact history is kept exactly. A pair whose ends change places (end1 must
+    stay the lower number) has its end-dependent state mirrored: the shear
+    force, normal, force on end2 and bond shear force and bending moment change
+    sign, the arms swap, the twisting moment (about the flipped normal) and the
+    normal forces stay.
+    """
+    from agridem.engine.neighbor import _reverse_index
+
+    n = len(order)
+    new_id = np.empty(n, np.int64)
+    new_id[order] = np.arange(n)
+    b = A.Balls(*[a[order] for a in balls])
+
+    i = new_id[pairs.pi]
+    j = new_id[pairs.pj]
+    swap = i > j
+    lo = np.where(swap, j, i)
+    hi = np.where(swap, i, j)
+    perm = np.lexsort((hi, lo))
+    s = swap[:, None]
+    fields = pairs._asdict()
+    fields["fs"] = np.where(s, -pairs.fs, pairs.fs)
+    fields["nold"] = np.where(s, -pairs.nold, pairs.nold)
+    load = pairs.load.copy()
+    load[swap, 0:3] *= -1.0
+    load[swap, 6], load[swap, 7] = pairs.load[swap, 7], pairs.load[swap, 6]
+    fields["load"] = load
+    if len(pairs.bstate) == len(pairs.pi):
+        fields["fbs"] = np.where(s, -pairs.fbs, pairs.fbs)
+        fields["mbb"] = np.where(s, -pairs.mbb, pairs.mbb)
+    skip = {"row_ptr", "col_ptr", "col_idx", "pi", "pj"}
+    per_pair = {k: (v[perm] if len(v) == len(pairs.pi) else v) for k, v in fields.items()
+                if k not in skip}
+    pi = lo[perm].astype(np.int32)
+    pj = hi[perm].astype(np.int32)
+    col_ptr, col_idx = _reverse_index(pj, n)
+    p = A.Pairs(row_ptr=_csr(pi, n), pi=pi, pj=pj, col_ptr=col_ptr, col_idx=col_idx, **per_pair)
+
+    wb = new_id[wall_contacts.ball]
+    wperm = np.lexsort((wall_contacts.piece, wb))
+    wf = {k: v[wperm] for k, v in wall_contacts._asdict().items() if k != "row_ptr"}
+    wf["ball"] = wb[wperm].astype(np.int32)
+    w = A.WallContacts(row_ptr=_csr(wf["ball"], n), **wf)
+    return b, p, w
