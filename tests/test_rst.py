@@ -152,10 +152,12 @@ def test_specimen_is_reused_and_has_the_bulk_density(cache):
 def test_shear_rate_gives_target_inertial_number():
     cfg = RingShearConfig().resolved()
     omega = shear_rate_for(cfg, 12.5e3, 0.017, 360.0)
-    assert inertial_number(omega, cfg, 12.5e3, 0.017, 360.0) == pytest.approx(9e-4)
+    target = cfg.inertial_number_target
+    assert 0.9e-3 <= target < cfg.inertial_number_limit == 1e-3
+    assert inertial_number(omega, cfg, 12.5e3, 0.017, 360.0) == pytest.approx(target)
     # h_b = min(10 d, H): a specimen taller than 10 d uses 10 d.
     assert shear_rate_for(cfg, 12.5e3, 0.05, 360.0) == pytest.approx(
-        9e-4 * math.sqrt(12.5e3 / 360.0) * 10 / cfg.r_mean)
+        target * math.sqrt(12.5e3 / 360.0) * 10 / cfg.r_mean)
 
 
 def test_fast_rate_warns(cache):

@@ -300,13 +300,15 @@ def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs
                         row_ptr, np.zeros(0, np.int32), scratch)
     row_ptr[1:] = np.cumsum(counts)
     m = int(row_ptr[-1])
-    new = empty_pairs(n, m, bonds)
-    new.row_ptr[:] = row_ptr
+    pj = np.empty(m, np.int32)
     if counts.max() <= ROW_CAP:
-        _rows_from_scratch(scratch, row_ptr, new.pj)
+        _rows_from_scratch(scratch, row_ptr, pj)
     else:
         _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                   row_ptr, new.pj, scratch)
+                   row_ptr, pj, scratch)
+    del scratch  # before the new table: the old and new tables make the peak memory
+    new = empty_pairs(n, m, bonds)._replace(pj=pj)
+    new.row_ptr[:] = row_ptr
     _merge_pairs(old, new, dropped)
     col_ptr, col_idx = _reverse_index(new.pj, n)
     new = new._replace(col_ptr=col_ptr, col_idx=col_idx)
@@ -489,12 +491,13 @@ def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,
     counts = _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr,
                         np.zeros(0, np.int32), scratch)
     row_ptr[1:] = np.cumsum(counts)
-    new = empty_wall_contacts(n, int(row_ptr[-1]))
-    new.row_ptr[:] = row_ptr
+    piece = np.empty(int(row_ptr[-1]), np.int32)
     if counts.max() <= ROW_CAP:
-        _rows_from_scratch(scratch, row_ptr, new.piece)
+        _rows_from_scratch(scratch, row_ptr, piece)
     else:
-        _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, new.piece,
-                   scratch)
+        _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch)
+    del scratch
+    new = empty_wall_contacts(n, len(piece))._replace(piece=piece)
+    new.row_ptr[:] = row_ptr
     _merge_wall_contacts(old, new, dropped)
     return new
