@@ -593,78 +593,101 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
 
 
 @njit(cache=True, inline="always")
+def _rotate(qw, qx, qy, qz, vx, vy, vz):
+    """Rotate a vector by the unit quaternion (qw, qx, qy, qz)."""
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@njit(cache=True, inline="always")
 def quat_rotate(q, vx, vy, vz):
     """Rotate a vector by the unit quaternion ``q`` = (w, x, y, z)."""
-    w = q[0]
-    x = q[1]
-    y = q[2]
-    z = q[3]
-    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty),
-            vy + w * ty + (z * tx - x * tz),
-            vz + w * tz + (x * ty - y * tx))
+    return _rotate(q[0], q[1], q[2], q[3], vx, vy, vz)
 
 
 @njit(cache=True)
-def update_wall_geometry(Wl):
-    """Place every piece and key point at its wall's current pose."""
-    for p in range(Wl.ptype.shape[0]):
-        w = Wl.pwall[p]
-        q = Wl.quat[w]
-        ref = Wl.geom_ref[p]
-        out = Wl.geom[p]
-        t = Wl.ptype[p]
+def update_wall_geometry(Wl, moving_only=False):
+    """Place every piece at its wall's current pose (``moving_only``: pieces of walls
+    with a velocity or spin; the others have not moved since the last call).
+
+    Scalar indexing only: row views (``Wl.geom[p]``) cost reference counting per piece,
+    and this runs every step of a test with moving walls.
+    """
+    geom = Wl.geom
+    ref = Wl.geom_ref
+    quat = Wl.quat
+    center = Wl.center
+    cref = Wl.center_ref
+    pwall = Wl.pwall
+    ptype = Wl.ptype
+    vel = Wl.velocity
+    spin = Wl.spin
+    for p in range(ptype.shape[0]):
+        w = pwall[p]
+        if moving_only and (vel[w, 0] == 0.0 and vel[w, 1] == 0.0 and vel[w, 2] == 0.0
+                            and spin[w, 0] == 0.0 and spin[w, 1] == 0.0 and spin[w, 2] == 0.0):
+            continue
+        qw = quat[w, 0]
+        qx = quat[w, 1]
+        qy = quat[w, 2]
+        qz = quat[w, 3]
+        t = ptype[p]
         npts = 3 if t == TRIANGLE else 1
         for a in range(npts):
-            vx, vy, vz = quat_rotate(q, ref[3 * a] - Wl.center_ref[w, 0],
-                                     ref[3 * a + 1] - Wl.center_ref[w, 1],
-                                     ref[3 * a + 2] - Wl.center_ref[w, 2])
-            out[3 * a] = Wl.center[w, 0] + vx
-            out[3 * a + 1] = Wl.center[w, 1] + vy
-            out[3 * a + 2] = Wl.center[w, 2] + vz
+            vx, vy, vz = _rotate(qw, qx, qy, qz, ref[p, 3 * a] - cref[w, 0],
+                                 ref[p, 3 * a + 1] - cref[w, 1], ref[p, 3 * a + 2] - cref[w, 2])
+            geom[p, 3 * a] = center[w, 0] + vx
+            geom[p, 3 * a + 1] = center[w, 1] + vy
+            geom[p, 3 * a + 2] = center[w, 2] + vz
         # Direction (plane/disk normal, cylinder axis, facet normal).
         o = 9 if t == TRIANGLE else 3
-        vx, vy, vz = quat_rotate(q, ref[o], ref[o + 1], ref[o + 2])
-        out[o] = vx
-        out[o + 1] = vy
-        out[o + 2] = vz
+        vx, vy, vz = _rotate(qw, qx, qy, qz, ref[p, o], ref[p, o + 1], ref[p, o + 2])
+        geom[p, o] = vx
+        geom[p, o + 1] = vy
+        geom[p, o + 2] = vz
         if t != TRIANGLE:
             for a in range(6, 12):
-                out[a] = ref[a]
+                geom[p, a] = ref[p, a]
+
+
+@njit(cache=True, inline="always")
+def _key_point(Wl, k):
+    w = Wl.kp_wall[k]
+    vx, vy, vz = _rotate(Wl.quat[w, 0], Wl.quat[w, 1], Wl.quat[w, 2], Wl.quat[w, 3],
+                         Wl.kp_ref[k, 0] - Wl.center_ref[w, 0],
+                         Wl.kp_ref[k, 1] - Wl.center_ref[w, 1],
+                         Wl.kp_ref[k, 2] - Wl.center_ref[w, 2])
+    return Wl.center[w, 0] + vx, Wl.center[w, 1] + vy, Wl.center[w, 2] + vz
 
 
 @njit(cache=True)
 def store_key_points(Wl):
     """Record every wall key point's current position (at a neighbour build)."""
     for k in range(Wl.kp_wall.shape[0]):
-        w = Wl.kp_wall[k]
-        vx, vy, vz = quat_rotate(Wl.quat[w], Wl.kp_ref[k, 0] - Wl.center_ref[w, 0],
-                                 Wl.kp_ref[k, 1] - Wl.center_ref[w, 1],
-                                 Wl.kp_ref[k, 2] - Wl.center_ref[w, 2])
-        Wl.kp_build[k, 0] = Wl.center[w, 0] + vx
-        Wl.kp_build[k, 1] = Wl.center[w, 1] + vy
-        Wl.kp_build[k, 2] = Wl.center[w, 2] + vz
+        x, y, z = _key_point(Wl, k)
+        Wl.kp_build[k, 0] = x
+        Wl.kp_build[k, 1] = y
+        Wl.kp_build[k, 2] = z
 
 
 @njit(cache=True)
 def wall_key_displacement(Wl):
     """Largest displacement of any wall key point since the last build."""
-    dmax = 0.0
+    dmax2 = 0.0
     for k in range(Wl.kp_wall.shape[0]):
-        w = Wl.kp_wall[k]
-        vx, vy, vz = quat_rotate(Wl.quat[w], Wl.kp_ref[k, 0] - Wl.center_ref[w, 0],
-                                 Wl.kp_ref[k, 1] - Wl.center_ref[w, 1],
-                                 Wl.kp_ref[k, 2] - Wl.center_ref[w, 2])
-        ex = Wl.center[w, 0] + vx - Wl.kp_build[k, 0]
-        ey = Wl.center[w, 1] + vy - Wl.kp_build[k, 1]
-        ez = Wl.center[w, 2] + vz - Wl.kp_build[k, 2]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if d > dmax:
-            dmax = d
-    return dmax
+        x, y, z = _key_point(Wl, k)
+        ex = x - Wl.kp_build[k, 0]
+        ey = y - Wl.kp_build[k, 1]
+        ez = z - Wl.kp_build[k, 2]
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 > dmax2:
+            dmax2 = d2
+    return math.sqrt(dmax2)
 
 
 @njit(cache=True)
@@ -752,7 +775,7 @@ def advance_walls(WC, Wl, B, props, dt):
             q[2] = qy / nq
             q[3] = qz / nq
     if moved:
-        update_wall_geometry(Wl)
+        update_wall_geometry(Wl, True)
         return wall_key_displacement(Wl)
     return 0.0
 

@@ -154,7 +154,11 @@ class RingShearConfig:
         ``inertial_number_limit``.  Shear to ``shear_displacement``; residual
         strength = mean over ``residual_window`` (paper: 60-100 mm).  One CSV row
         per ``record_interval`` of displacement holds averages of samples taken
-        every ``sample_every`` steps.
+        every ``sample_every`` steps.  Every ``renumber_interval`` of displacement
+        the balls are renumbered in spatial order (``Simulation.sort_balls``): the
+        lower part of the specimen turns with the bottom platen (135 degrees
+        relative to the top over 100 mm), so the numbering made at deposition
+        decays and the cycles slow down; 0 switches renumbering off.
     """
 
     material: str = "flax"
@@ -199,6 +203,7 @@ class RingShearConfig:
     shear_speed: float | None = None
     record_interval: float = 0.5e-3
     sample_every: int = 20
+    renumber_interval: float = 5e-3
     snapshots: int = 0
     quick: bool = False
     threads: int | None = None
@@ -274,6 +279,9 @@ class RingShearConfig:
         positive("record_interval", self.record_interval, "m")
         if not self.sample_every >= 1:
             raise ConfigError(f"sample_every = {self.sample_every} must be >= 1 step")
+        if not (math.isfinite(self.renumber_interval) and self.renumber_interval >= 0):
+            raise ConfigError(f"renumber_interval = {self.renumber_interval} must be >= 0 m "
+                              "(0: off)")
         if self.snapshots < 0:
             raise ConfigError(f"snapshots = {self.snapshots} must be >= 0")
 
@@ -768,6 +776,7 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
     theta_prev = _ball_angles(sim)
     dtheta = np.zeros(sim.n_balls)
     profile_start = None
+    next_renumber = cfg.renumber_interval
     i_max = 0.0
     writer = None
     snap_every = cfg.shear_displacement / cfg.snapshots if cfg.snapshots and snapshot_dir else None
@@ -796,6 +805,13 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
                 theta_prev = th
                 if profile_start is None and disp >= cfg.residual_window[0] - 1e-12:
                     profile_start = (dtheta.copy(), sim.time, disp)
+                if cfg.renumber_interval > 0 and disp >= next_renumber:
+                    order = sim.sort_balls()
+                    dtheta = dtheta[order]
+                    theta_prev = theta_prev[order]
+                    if profile_start is not None:
+                        profile_start = (profile_start[0][order],) + profile_start[1:]
+                    next_renumber += cfg.renumber_interval
                 row = {"displacement_m": disp, **sampler.means()}
                 h = _specimen_height(cfg, walls)
                 row["platen_height_m"] = float(walls["top"].center[2]) - z_bottom
