@@ -1,4 +1,43 @@
 """agridem: a discrete element virtual laboratory for agricultural granular materials."""
+import hashlib
+import os
+from pathlib import Path
+
 from agridem._version import __version__
 
 __all__ = ["__version__"]
+
+
+def _use_source_keyed_numba_cache() -> None:
+    """Keep numba's compiled kernels in a directory named after the package sources.
+
+    numba checks a cached function only against its own file: a kernel that inlines
+    or calls code from another module keeps running the old compiled code after that
+    module changes (measured: a ring shear run gave different stresses until the
+    stale caches were deleted). Keying the cache directory on every source file of
+    the package makes any edit or upgrade compile afresh. A user's NUMBA_CACHE_DIR is
+    kept as the parent directory. Must run before numba compiles anything here.
+    """
+    import numba
+
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    parent = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "agridem",
+        "numba")
+    path = os.path.join(parent, digest.hexdigest()[:16])
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = os.path.join(path, f".write-test-{os.getpid()}")
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError:
+        return  # not writable: numba's own default (next to the sources) stays
+    numba.config.CACHE_DIR = path
+
+
+_use_source_keyed_numba_cache()
