@@ -2,11 +2,12 @@
 
 A cycle is three passes over flat arrays:
 
-1. :func:`pair_forces` - every ball-ball candidate pair, in parallel: geometry,
-   relative motion, contact laws; the pair's load (force, n x force, arms) is
-   stored once, as one record.
-2. :func:`advance_balls` - every ball, in parallel: gather its pair forces in a
-   fixed order, resolve and compute its wall contacts, add gravity, apply local
+1. :func:`pair_forces` - every ball's row of candidate pairs (``i < j``), in
+   parallel: geometry, relative motion, contact laws; the pair's load (force,
+   n x force, arms) is stored once, as one record, and end1's share is summed,
+   after gravity, into ball ``i``.
+2. :func:`advance_balls` - every ball, in parallel: gather the pairs where it is
+   end2 in a fixed order, resolve and compute its wall contacts, apply local
    damping, kick and drift. Each wall contact belongs to one ball, so nothing
    is written by two threads and the result is independent of the thread count.
 3. :func:`advance_walls` - serial and small: sum the loads on every wall, run
@@ -52,31 +53,33 @@ SERIAL_BELOW = 500  # balls; smaller models run the cycle on one thread
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 
 
-PAIR_CHUNK = 1024
-
-
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, props, dt):
-    """Forces of all ball-ball candidate pairs (their load records ``C.load``).
+def pair_forces(B, C, props, gravity, dt):
+    """Forces of all ball-ball candidate pairs, row by row (ball ``i`` and its pairs
+    ``i < j``).
 
-    The parallel loop only hands out chunks: numba does not write back through
-    NamedTuple fields inside a prange body, so the work lives in a plain function.
+    Each pair's load record ``C.load`` is stored once (for end2's gather and for
+    the monitors); end1's share, with gravity, is summed on the way into
+    ``B.force[i]`` and ``B.torque[i]``, so the per-ball pass reads only the pairs
+    where a ball is end2. The parallel loop only hands out chunks of balls: numba
+    does not write back through NamedTuple fields inside a prange body, so the
+    work lives in a plain function.
     """
-    m = C.pi.shape[0]
-    for c in prange((m + PAIR_CHUNK - 1) // PAIR_CHUNK):
-        _pair_chunk(B, C, props, dt, c * PAIR_CHUNK, min(m, (c + 1) * PAIR_CHUNK))
+    n = B.pos.shape[0]
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        _pair_rows(B, C, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 @njit(cache=True)
-def pair_forces_serial(B, C, props, dt):
+def pair_forces_serial(B, C, props, gravity, dt):
     """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    m = C.pi.shape[0]
-    for c in range((m + PAIR_CHUNK - 1) // PAIR_CHUNK):
-        _pair_chunk(B, C, props, dt, c * PAIR_CHUNK, min(m, (c + 1) * PAIR_CHUNK))
+    n = B.pos.shape[0]
+    for c in range((n + CHUNK - 1) // CHUNK):
+        _pair_rows(B, C, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 @njit(cache=True, fastmath=FAST)
-def _pair_chunk(B, C, props, dt, k0, k1):
+def _pair_rows(B, C, props, gravity, dt, r0, r1):
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store.
     b_pos = B.pos
@@ -85,7 +88,10 @@ def _pair_chunk(B, C, props, dt, k0, k1):
     b_radius = B.radius
     b_inv_mass = B.inv_mass
     b_material = B.material
-    c_pi = C.pi
+    b_mass = B.mass
+    b_force = B.force
+    b_torque = B.torque
+    c_row_ptr = C.row_ptr
     c_pj = C.pj
     c_fs = C.fs
     c_fn = C.fn
@@ -100,107 +106,145 @@ def _pair_chunk(B, C, props, dt, k0, k1):
     c_mbt = C.mbt
     c_mbb = C.mbb
     c_e_bond_break = C.e_bond_break
-    m = c_pi.shape[0]
+    m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
-    for k in range(k0, k1):
-        # Unsigned ball indices: numba then skips its negative-index wraparound.
-        i = np.uint32(c_pi[k])
-        j = np.uint32(c_pj[k])
-        dx = b_pos[j, 0] - b_pos[i, 0]
-        dy = b_pos[j, 1] - b_pos[i, 1]
-        dz = b_pos[j, 2] - b_pos[i, 2]
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
+    for ii in range(r0, r1):
+        # Unsigned indices: numba then skips its negative-index wraparound code.
+        i = np.uint32(ii)
+        # End1's share of its pairs (force -F, torque -a1 n x F), after gravity: the
+        # same order of additions as a gather would use.
+        mass_i = b_mass[i]
+        f1x = mass_i * g0
+        f1y = mass_i * g1
+        f1z = mass_i * g2
+        t1x = 0.0
+        t1y = 0.0
+        t1z = 0.0
+        # Ball i's own data, loaded once: the stores of the pair loop would
+        # otherwise make numba load them again for every pair.
+        xi = b_pos[i, 0]
+        yi = b_pos[i, 1]
+        zi = b_pos[i, 2]
         ri = b_radius[i]
-        rj = b_radius[j]
         mi = b_material[i]
-        mj = b_material[j]
-        reach = ri + rj + props[mi, mj, P_RGAP]
-        d2 = dx * dx + dy * dy + dz * dz
-        bonded = has_bonds and c_bstate[k] == BONDED
-        if ((reach < 0.0 or d2 > reach * reach) and not bonded) or d2 == 0.0:
-            # Beyond the reference gap an inactive contact carries nothing: its
-            # load record is zeroed once, when it opens (cflag then reads 0), so
-            # most inactive candidates cost a distance test and no stores.
-            if c_cflag[k] != 0:
-                # Reset on opening (A-17): the next touch starts with no history.
-                c_cflag[k] = 0
-                c_fn[k] = 0.0
-                for d in range(3):
-                    c_fs[k, d] = 0.0
-                for d in range(8):
-                    c_load[k, d] = 0.0
-            continue
-        dist = math.sqrt(d2)
-        gap = dist - ri - rj
-        inv = 1.0 / dist
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        ai = ri + 0.5 * gap
-        aj = rj + 0.5 * gap
-        # Contact-point velocities: u = v + w x r, r = +ai n (end1), -aj n (end2).
+        imi = b_inv_mass[i]
+        vi0 = b_vel[i, 0]
+        vi1 = b_vel[i, 1]
+        vi2 = b_vel[i, 2]
         wi0 = b_spin[i, 0]
         wi1 = b_spin[i, 1]
         wi2 = b_spin[i, 2]
-        wj0 = b_spin[j, 0]
-        wj1 = b_spin[j, 1]
-        wj2 = b_spin[j, 2]
-        u1x = b_vel[i, 0] + ai * (wi1 * nz - wi2 * ny)
-        u1y = b_vel[i, 1] + ai * (wi2 * nx - wi0 * nz)
-        u1z = b_vel[i, 2] + ai * (wi0 * ny - wi1 * nx)
-        u2x = b_vel[j, 0] - aj * (wj1 * nz - wj2 * ny)
-        u2y = b_vel[j, 1] - aj * (wj2 * nx - wj0 * nz)
-        u2z = b_vel[j, 2] - aj * (wj0 * ny - wj1 * nx)
-        ddx = (u2x - u1x) * dt
-        ddy = (u2y - u1y) * dt
-        ddz = (u2z - u1z) * dt
-        twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
-        # The wall loop stores the law's result the same way; a shared helper would take
-        # the arrays and cost reference counting per contact (module docstring).
-        flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(
-            law_props(props, mi, mj), c_cflag[k], c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k],
-            c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], gap, nx, ny, nz, ddx, ddy, ddz, twist,
-            b_inv_mass[i] + b_inv_mass[j], dt, bonded)
-        c_fs[k, 0] = sx
-        c_fs[k, 1] = sy
-        c_fs[k, 2] = sz
-        c_fn[k] = fn
-        if e_slip != 0.0:
-            c_e_slip[k] += e_slip
-        if e_dash != 0.0:
-            c_e_dash[k] += e_dash
-        if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
-            (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
-             bx, by, bz) = bond_law(
-                bond_props(props, mi, mj), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1], c_fbs[k, 2],
-                c_mbt[k], c_mbb[k, 0], c_mbb[k, 1], c_mbb[k, 2], (flag & F_NORMAL) != 0,
-                c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], ri, rj, nx, ny, nz, ddx, ddy, ddz,
-                (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
-            c_bstate[k] = state
-            c_fbn[k] = fbn
-            c_fbs[k, 0] = bsx
-            c_fbs[k, 1] = bsy
-            c_fbs[k, 2] = bsz
-            c_mbt[k] = mbt
-            c_mbb[k, 0] = bbx
-            c_mbb[k, 1] = bby
-            c_mbb[k, 2] = bbz
-            if released != 0.0:
-                c_e_bond_break[k] += released
-            fx += bx
-            fy += by
-            fz += bz
-        c_load[k, 0] = fx
-        c_load[k, 1] = fy
-        c_load[k, 2] = fz
-        c_load[k, 3] = ny * fz - nz * fy
-        c_load[k, 4] = nz * fx - nx * fz
-        c_load[k, 5] = nx * fy - ny * fx
-        c_load[k, 6] = ai
-        c_load[k, 7] = aj
-        c_nold[k, 0] = nx
-        c_nold[k, 1] = ny
-        c_nold[k, 2] = nz
-        c_cflag[k] = flag | F_NORMAL
+        for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
+            k = np.uint64(kk)
+            j = np.uint32(c_pj[k])
+            dx = b_pos[j, 0] - xi
+            dy = b_pos[j, 1] - yi
+            dz = b_pos[j, 2] - zi
+            rj = b_radius[j]
+            mj = b_material[j]
+            reach = ri + rj + props[mi, mj, P_RGAP]
+            d2 = dx * dx + dy * dy + dz * dz
+            bonded = has_bonds and c_bstate[k] == BONDED
+            if ((reach < 0.0 or d2 > reach * reach) and not bonded) or d2 == 0.0:
+                # Beyond the reference gap an inactive contact carries nothing: its
+                # load record is zeroed once, when it opens (cflag then reads 0), so
+                # most inactive candidates cost a distance test and no stores.
+                if c_cflag[k] != 0:
+                    # Reset on opening (A-17): the next touch starts with no history.
+                    c_cflag[k] = 0
+                    c_fn[k] = 0.0
+                    for d in range(3):
+                        c_fs[k, d] = 0.0
+                    for d in range(8):
+                        c_load[k, d] = 0.0
+                continue
+            dist = math.sqrt(d2)
+            gap = dist - ri - rj
+            inv = 1.0 / dist
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
+            ai = ri + 0.5 * gap
+            aj = rj + 0.5 * gap
+            # Contact-point velocities: u = v + w x r, r = +ai n (end1), -aj n (end2).
+            wj0 = b_spin[j, 0]
+            wj1 = b_spin[j, 1]
+            wj2 = b_spin[j, 2]
+            u1x = vi0 + ai * (wi1 * nz - wi2 * ny)
+            u1y = vi1 + ai * (wi2 * nx - wi0 * nz)
+            u1z = vi2 + ai * (wi0 * ny - wi1 * nx)
+            u2x = b_vel[j, 0] - aj * (wj1 * nz - wj2 * ny)
+            u2y = b_vel[j, 1] - aj * (wj2 * nx - wj0 * nz)
+            u2z = b_vel[j, 2] - aj * (wj0 * ny - wj1 * nx)
+            ddx = (u2x - u1x) * dt
+            ddy = (u2y - u1y) * dt
+            ddz = (u2z - u1z) * dt
+            twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+            # The wall loop stores the law's result the same way; a shared helper would take
+            # the arrays and cost reference counting per contact (module docstring).
+            flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(
+                law_props(props, mi, mj), c_cflag[k], c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k],
+                c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], gap, nx, ny, nz, ddx, ddy, ddz, twist,
+                imi + b_inv_mass[j], dt, bonded)
+            c_fs[k, 0] = sx
+            c_fs[k, 1] = sy
+            c_fs[k, 2] = sz
+            c_fn[k] = fn
+            if e_slip != 0.0:
+                c_e_slip[k] += e_slip
+            if e_dash != 0.0:
+                c_e_dash[k] += e_dash
+            if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
+                (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
+                 bx, by, bz) = bond_law(
+                    bond_props(props, mi, mj), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1], c_fbs[k, 2],
+                    c_mbt[k], c_mbb[k, 0], c_mbb[k, 1], c_mbb[k, 2], (flag & F_NORMAL) != 0,
+                    c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], ri, rj, nx, ny, nz, ddx, ddy, ddz,
+                    (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
+                c_bstate[k] = state
+                c_fbn[k] = fbn
+                c_fbs[k, 0] = bsx
+                c_fbs[k, 1] = bsy
+                c_fbs[k, 2] = bsz
+                c_mbt[k] = mbt
+                c_mbb[k, 0] = bbx
+                c_mbb[k, 1] = bby
+                c_mbb[k, 2] = bbz
+                if released != 0.0:
+                    c_e_bond_break[k] += released
+                fx += bx
+                fy += by
+                fz += bz
+            cx = ny * fz - nz * fy
+            cy = nz * fx - nx * fz
+            cz = nx * fy - ny * fx
+            c_load[k, 0] = fx
+            c_load[k, 1] = fy
+            c_load[k, 2] = fz
+            c_load[k, 3] = cx
+            c_load[k, 4] = cy
+            c_load[k, 5] = cz
+            c_load[k, 6] = ai
+            c_load[k, 7] = aj
+            f1x -= fx
+            f1y -= fy
+            f1z -= fz
+            t1x -= ai * cx
+            t1y -= ai * cy
+            t1z -= ai * cz
+            c_nold[k, 0] = nx
+            c_nold[k, 1] = ny
+            c_nold[k, 2] = nz
+            c_cflag[k] = flag | F_NORMAL
+        b_force[i, 0] = f1x
+        b_force[i, 1] = f1y
+        b_force[i, 2] = f1z
+        b_torque[i, 0] = t1x
+        b_torque[i, 1] = t1y
+        b_torque[i, 2] = t1z
 
 
 @njit(cache=True)
@@ -379,7 +423,6 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
     b_accel = B.accel
     b_ang_accel = B.ang_accel
     b_radius = B.radius
-    b_mass = B.mass
     b_inv_mass = B.inv_mass
     b_inv_inertia = B.inv_inertia
     b_material = B.material
@@ -427,22 +470,14 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
     dmax = 0.0
     bad = 0.0
     for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-        m = b_mass[i]
-        fx = m * gravity[0]
-        fy = m * gravity[1]
-        fz = m * gravity[2]
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        # Pairs where i is end1 (force -F, arm ai along +n), then end2 (+F, arm aj along -n).
-        for k in range(c_row_ptr[i], c_row_ptr[i + 1]):
-            a = c_load[k, 6]
-            fx -= c_load[k, 0]
-            fy -= c_load[k, 1]
-            fz -= c_load[k, 2]
-            tx -= a * c_load[k, 3]
-            ty -= a * c_load[k, 4]
-            tz -= a * c_load[k, 5]
+        # Gravity and the pairs where i is end1 were summed by the pair pass; add the
+        # pairs where it is end2 (+F, arm aj along -n).
+        fx = b_force[i, 0]
+        fy = b_force[i, 1]
+        fz = b_force[i, 2]
+        tx = b_torque[i, 0]
+        ty = b_torque[i, 1]
+        tz = b_torque[i, 2]
         for q in range(c_col_ptr[i], c_col_ptr[i + 1]):
             k = c_col_idx[q]
             a = c_load[k, 7]
@@ -556,33 +591,59 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 tx -= a * (ny * gz - nz * gy)
                 ty -= a * (nz * gx - nx * gz)
                 tz -= a * (nx * gy - ny * gx)
+        # Local damping, kick, drift. Every load comes before every store: numba cannot
+        # tell that the arrays do not overlap, so a store in between forces the later
+        # loads to wait for it (this ordering made the pass 3x faster on B1).
+        alpha = b_damping[i]
+        im = b_inv_mass[i]
+        ii = b_inv_inertia[i]
+        fixed = b_fixed[i]
+        vx = b_vel[i, 0]
+        vy = b_vel[i, 1]
+        vz = b_vel[i, 2]
+        sx = b_spin[i, 0]
+        sy = b_spin[i, 1]
+        sz = b_spin[i, 2]
+        px = b_pos[i, 0]
+        py = b_pos[i, 1]
+        pz = b_pos[i, 2]
+        bx = b_pos_build[i, 0]
+        by = b_pos_build[i, 1]
+        bz = b_pos_build[i, 2]
+        ax, vx, e0 = _damped_kick(fx, vx, alpha, im, dt, (fixed & 1) != 0)
+        wx, sx, e3 = _damped_kick(tx, sx, alpha, ii, dt, (fixed & 8) != 0)
+        ay, vy, e1 = _damped_kick(fy, vy, alpha, im, dt, (fixed & 2) != 0)
+        wy, sy, e4 = _damped_kick(ty, sy, alpha, ii, dt, (fixed & 16) != 0)
+        az, vz, e2 = _damped_kick(fz, vz, alpha, im, dt, (fixed & 4) != 0)
+        wz, sz, e5 = _damped_kick(tz, sz, alpha, ii, dt, (fixed & 32) != 0)
+        px += dt * vx
+        py += dt * vy
+        pz += dt * vz
         b_force[i, 0] = fx
         b_force[i, 1] = fy
         b_force[i, 2] = fz
         b_torque[i, 0] = tx
         b_torque[i, 1] = ty
         b_torque[i, 2] = tz
-        # Local damping, kick, drift.
-        alpha = b_damping[i]
-        im = b_inv_mass[i]
-        ii = b_inv_inertia[i]
-        fixed = b_fixed[i]
-        ed = 0.0
-        for d in range(3):
-            acc, vn, e = _damped_kick(b_force[i, d], b_vel[i, d], alpha, im, dt,
-                                      (fixed & (1 << d)) != 0)
-            b_accel[i, d] = acc
-            b_vel[i, d] = vn
-            b_pos[i, d] += dt * vn
-            aa, sn, e2 = _damped_kick(b_torque[i, d], b_spin[i, d], alpha, ii, dt,
-                                      (fixed & (8 << d)) != 0)
-            b_ang_accel[i, d] = aa
-            b_spin[i, d] = sn
-            ed += e + e2
-        b_e_damp[i] += ed
-        ex = b_pos[i, 0] - b_pos_build[i, 0]
-        ey = b_pos[i, 1] - b_pos_build[i, 1]
-        ez = b_pos[i, 2] - b_pos_build[i, 2]
+        b_accel[i, 0] = ax
+        b_accel[i, 1] = ay
+        b_accel[i, 2] = az
+        b_ang_accel[i, 0] = wx
+        b_ang_accel[i, 1] = wy
+        b_ang_accel[i, 2] = wz
+        b_vel[i, 0] = vx
+        b_vel[i, 1] = vy
+        b_vel[i, 2] = vz
+        b_spin[i, 0] = sx
+        b_spin[i, 1] = sy
+        b_spin[i, 2] = sz
+        b_pos[i, 0] = px
+        b_pos[i, 1] = py
+        b_pos[i, 2] = pz
+        b_e_damp[i] += ((e0 + e3) + (e1 + e4)) + (e2 + e5)
+        ex = px - bx
+        ey = py - by
+        ez = pz - bz
         d2 = ex * ex + ey * ey + ez * ez
         if d2 > dmax:
             dmax = d2
@@ -796,10 +857,10 @@ def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_d
     serial = B.pos.shape[0] < SERIAL_BELOW
     for s in range(nsteps):
         if serial:
-            pair_forces_serial(B, C, props, dt)
+            pair_forces_serial(B, C, props, gravity, dt)
             advance_balls_serial(B, C, WC, Wl, props, gravity, dt, chunk_max)
         else:
-            pair_forces(B, C, props, dt)
+            pair_forces(B, C, props, gravity, dt)
             advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
