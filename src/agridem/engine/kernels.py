@@ -193,8 +193,7 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
             c_fs[k, 1] = sy
             c_fs[k, 2] = sz
             c_fn[k] = fn
-            if e_slip != 0.0:
-                c_e_slip[k] += e_slip
+            c_e_slip[k] += e_slip
             if e_dash != 0.0:
                 c_e_dash[k] += e_dash
             if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
@@ -381,11 +380,11 @@ def _damped_kick(f, v, alpha, inv_m, dt, fixed):
         return 0.0, v, 0.0
     fdamp = 0.0
     if alpha > 0.0:
+        # The sign of the velocity is unpredictable: sign arithmetic, not branches
+        # (a mispredicted branch per degree of freedom costs more than the kick).
         vm = v + 0.5 * dt * f * inv_m
-        if vm > 0.0:
-            fdamp = -alpha * abs(f)
-        elif vm < 0.0:
-            fdamp = alpha * abs(f)
+        sign = (1.0 if vm > 0.0 else 0.0) - (1.0 if vm < 0.0 else 0.0)
+        fdamp = -alpha * abs(f) * sign
     acc = (f + fdamp) * inv_m
     vn = v + dt * acc
     return acc, vn, -fdamp * 0.5 * (v + vn) * dt
@@ -569,8 +568,7 @@ def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
                 w_fs[k, 1] = sy
                 w_fs[k, 2] = sz
                 w_fn[k] = fn
-                if e_slip != 0.0:
-                    w_e_slip[k] += e_slip
+                w_e_slip[k] += e_slip
                 if e_dash != 0.0:
                     w_e_dash[k] += e_dash
                 w_nold[k, 0] = nx
