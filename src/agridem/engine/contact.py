@@ -169,7 +169,9 @@ def linear_law(lp, flag, fsx, fsy, fsz, fn_old, nox, noy, noz, gap, nx, ny, nz, 
     fmax = mu * fnew
     mag2 = fx * fx + fy * fy + fz * fz
     slip = mag2 > fmax * fmax
-    f = 1.0 + (1.0 if slip else 0.0) * (fmax / math.sqrt(max(mag2, 1e-300)) - 1.0)
+    sl = 1.0 if slip else 0.0
+    # Exactly fmax / |T| when sliding and exactly 1 when sticking.
+    f = fmax / math.sqrt(max(mag2, 1e-300)) * sl + (1.0 - sl)
     # Friction work on the slip part of the increment (physics.md 1.9): with the
     # trial force T = F_old - ks c ds, the slip displacement is u = (f - 1) T / ks
     # and w = (F_new + F_old) . u / 2 = (f - 1) ((1 + f) |T|^2 / ks + c ds . T) / 2;
