@@ -40,4 +40,21 @@ def _use_source_keyed_numba_cache() -> None:
     numba.config.CACHE_DIR = path
 
 
+def _prefer_openmp_threads() -> None:
+    """Try numba's OpenMP threading layer before TBB (then the workqueue).
+
+    A cycle launches two short parallel loops; OpenMP's team starts them with less
+    overhead than TBB (B1, 2 threads: 47.7 s vs 48.9 s; the ring shear test about
+    5 % faster per cycle). A user's NUMBA_THREADING_LAYER or
+    NUMBA_THREADING_LAYER_PRIORITY wins. Results do not depend on the layer: the
+    work is cut into fixed chunks whatever runs them.
+    """
+    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
+        return
+    import numba
+
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+
+
 _use_source_keyed_numba_cache()
+_prefer_openmp_threads()
