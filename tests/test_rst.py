@@ -252,3 +252,25 @@ def test_envelope_of_module_run_is_consistent(flax_short):
                            flax_short.summary["residual_shear_stress_pa"], 26.0)
     assert env.phi_deg == pytest.approx(flax_short.phi_deg)
     assert R.RESIDUE == "residue"
+
+
+def test_workers_take_the_cores_freed_by_finished_pressures():
+    """With two pressures running each worker gets half the cores; left alone, all."""
+    import numba
+
+    class Running:
+        value = 2
+
+    cores = min(os.cpu_count() or 1, numba.config.NUMBA_NUM_THREADS)
+    before = numba.get_num_threads()
+    try:
+        R._share_cores(Running, workers=2)
+        assert numba.get_num_threads() == max(1, (os.cpu_count() or 1) // 2)
+        Running.value = 1
+        R._share_cores(Running, workers=2)
+        assert numba.get_num_threads() == cores
+        Running.value = 3  # more pressures than workers: still one share per worker
+        R._share_cores(Running, workers=2)
+        assert numba.get_num_threads() == max(1, (os.cpu_count() or 1) // 2)
+    finally:
+        numba.set_num_threads(before)

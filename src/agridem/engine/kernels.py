@@ -23,7 +23,14 @@ themselves. An array handed to an inlined function, or a row view such as
 contact loop those cost more than the contact law (removing them took B1 from
 172 s to 111 s on one thread). Index with unsigned integers where the index
 comes from an array (no negative-index wraparound code), and unpack tuple
-fields into locals (fewer spills).
+fields into locals (fewer spills). Within a ball's work, load everything before
+storing anything: numba cannot tell that the arrays do not overlap, so a store
+makes every later load wait for it (the integration became 2x cheaper). Do not
+branch on what the data decide case by case - whether a contact slides, the
+sign of a velocity: such a branch is mispredicted about every other time, and
+a branch resolved at the end of the contact law throws away the work after it;
+arithmetic on a 0/1 factor costs less (B1 on one thread: 2.14 -> 1.84 ms per
+step). Branches on settings (the model, the dashpot mode) are predicted well.
 """
 from __future__ import annotations
 

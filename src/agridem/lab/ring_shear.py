@@ -952,13 +952,31 @@ def _numba_threads() -> int:
     return int(numba.get_num_threads())
 
 
+def _share_cores(running, workers: int) -> None:
+    """Give this worker its share of the cores: ``cores // (pressures still running)``.
+
+    The pressures finish at different times (12.5 kPa needs twice the cycles of 50 kPa);
+    a worker left alone then uses the freed cores. Results do not depend on the thread
+    count, so this changes the wall time only.
+    """
+    import numba
+
+    active = max(1, min(workers, int(running.value)))
+    want = max(1, min((os.cpu_count() or 1) // active, numba.config.NUMBA_NUM_THREADS))
+    if want != numba.get_num_threads():
+        numba.set_num_threads(want)
+
+
 def _worker(cfg_dict: dict, stress: float, specimen: str, queue, index: int,
-            snapshot_dir: str | None, threads: int | None) -> dict:
+            snapshot_dir: str | None, threads: int | None, running=None,
+            workers: int = 1) -> dict:
     cfg = RingShearConfig.from_dict(cfg_dict)
 
     def report(stage: str, value: float) -> None:
         if queue is not None:
             queue.put((index, stage, value))
+        if running is not None:
+            _share_cores(running, workers)
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -1045,9 +1063,11 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
     ``config`` (or keyword ``overrides`` of :class:`RingShearConfig`; ``quick=True``
     starts from :func:`quick_config`).  The specimen is prepared once (or reused
     from ``cache_dir``); the pressures run concurrently in ``workers`` processes
-    (default: one per pressure, at most one per core), each with
-    ``cores // workers`` numba threads.  With ``out`` every output file is written
-    there (see :func:`write_outputs`).
+    (default: one per pressure, at most one per core), lowest stress (most cycles)
+    first, each with ``cores // workers`` numba threads; as pressures finish, the
+    workers still running take the freed cores (``cores // pressures left``), unless
+    ``threads`` is set.  With ``out`` every output file is written there (see
+    :func:`write_outputs`).
     """
     import pandas as pd
 
@@ -1109,16 +1129,24 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
             ctx = mp.get_context("spawn")  # numba's threading layers are not fork-safe
             with ctx.Manager() as manager:
                 queue = manager.Queue()
+                # Pressures not finished yet: a worker takes cores // min(workers, that)
+                # threads as the others finish (unless the threads were set).
+                running = manager.Value("i", n) if (cfg.threads is None
+                                                    and cfg.n_particles >= 2000) else None
+                # Lowest stress first: it needs the most cycles (1/sqrt(sigma)).
+                order = sorted(range(n), key=lambda i: cfg.pressures[i])
                 with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                    futs = {pool.submit(_worker, cfg.to_dict(), p, str(spec_path), queue, i,
-                                        snap_dir(i), threads): i
-                            for i, p in enumerate(cfg.pressures)}
+                    futs = {pool.submit(_worker, cfg.to_dict(), cfg.pressures[i], str(spec_path),
+                                        queue, i, snap_dir(i), threads, running, workers): i
+                            for i in order}
                     pending = set(futs)
                     while pending:
                         while not queue.empty():
                             bar.update(*queue.get())
                         done = {f for f in pending if f.done()}
                         for f in done:
+                            if running is not None:
+                                running.value = running.value - 1
                             finished(futs[f], f.result())
                         pending -= done
                         time.sleep(0.2)
