@@ -398,27 +398,28 @@ def _damped_kick(f, v, alpha, inv_m, dt, fixed):
 
 
 @njit(cache=True, parallel=True)
-def advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max):
-    """Gather forces, compute wall contacts, damp, kick and drift every ball.
+def advance_balls(B, C, WC, Wl, props, dt, chunk_max):
+    """Gather the end2 pair forces, compute wall contacts, damp, kick and drift every
+    ball (gravity and the end1 pair forces are in ``B.force`` from :func:`pair_forces`).
 
     ``chunk_max[c, 0]`` receives the largest squared displacement since the
     last build in chunk ``c``, ``chunk_max[c, 1]`` a non-finite flag.
     """
     n = B.pos.shape[0]
     for c in prange((n + CHUNK - 1) // CHUNK):
-        _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c)
+        _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c)
 
 
 @njit(cache=True)
-def advance_balls_serial(B, C, WC, Wl, props, gravity, dt, chunk_max):
+def advance_balls_serial(B, C, WC, Wl, props, dt, chunk_max):
     """:func:`advance_balls` on the calling thread."""
     n = B.pos.shape[0]
     for c in range((n + CHUNK - 1) // CHUNK):
-        _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c)
+        _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c)
 
 
 @njit(cache=True, fastmath=FAST)
-def _advance_chunk(B, C, WC, Wl, props, gravity, dt, chunk_max, c):
+def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store.
     b_pos = B.pos
@@ -863,10 +864,10 @@ def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_d
     for s in range(nsteps):
         if serial:
             pair_forces_serial(B, C, props, gravity, dt)
-            advance_balls_serial(B, C, WC, Wl, props, gravity, dt, chunk_max)
+            advance_balls_serial(B, C, WC, Wl, props, dt, chunk_max)
         else:
             pair_forces(B, C, props, gravity, dt)
-            advance_balls(B, C, WC, Wl, props, gravity, dt, chunk_max)
+            advance_balls(B, C, WC, Wl, props, dt, chunk_max)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw

@@ -961,8 +961,8 @@ def _share_cores(running, workers: int) -> None:
     """
     import numba
 
-    active = max(1, min(workers, int(running.value)))
-    want = max(1, min((os.cpu_count() or 1) // active, numba.config.NUMBA_NUM_THREADS))
+    want = min(_cores_per_worker(min(workers, int(running.value))),
+               numba.config.NUMBA_NUM_THREADS)
     if want != numba.get_num_threads():
         numba.set_num_threads(want)
 
@@ -1040,15 +1040,20 @@ class RingShearResult:
         return [r.residual_shear_stress_pa for r in self.runs]
 
 
-def _default_threads(cfg: RingShearConfig, workers: int) -> int:
-    """numba threads per worker: the cores shared out, one for small specimens.
+# Below about this many particles a step is too short for thread dispatch to pay
+# (and on a shared machine spinning worker threads cost more than they gain).
+THREADED_FROM_PARTICLES = 2000
 
-    Below about 2,000 particles a step is too short for thread dispatch to pay
-    (and on a shared machine spinning worker threads cost more than they gain).
-    """
-    if cfg.n_particles < 2000:
-        return 1
+
+def _cores_per_worker(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(workers, 1))
+
+
+def _default_threads(cfg: RingShearConfig, workers: int) -> int:
+    """numba threads per worker: the cores shared out, one for small specimens."""
+    if cfg.n_particles < THREADED_FROM_PARTICLES:
+        return 1
+    return _cores_per_worker(workers)
 
 
 def _default_workers(n: int) -> int:
@@ -1131,8 +1136,8 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
                 queue = manager.Queue()
                 # Pressures not finished yet: a worker takes cores // min(workers, that)
                 # threads as the others finish (unless the threads were set).
-                running = manager.Value("i", n) if (cfg.threads is None
-                                                    and cfg.n_particles >= 2000) else None
+                running = manager.Value("i", n) if (
+                    cfg.threads is None and cfg.n_particles >= THREADED_FROM_PARTICLES) else None
                 # Lowest stress first: it needs the most cycles (1/sqrt(sigma)).
                 order = sorted(range(n), key=lambda i: cfg.pressures[i])
                 with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
