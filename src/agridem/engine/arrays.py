@@ -31,6 +31,11 @@ class Balls(NamedTuple):
     damping: np.ndarray  # (n,) local damping coefficient alpha
     pos_build: np.ndarray  # (n, 3) positions at the last neighbour build
     e_damp: np.ndarray  # (n,) J, energy dissipated by local damping
+    # Energy dissipated by slip and by dashpots in the ball-ball contacts of which
+    # the ball is end1, summed over its row: per ball rather than per pair, so the
+    # pair table is 16 bytes a pair lighter and a contact's departure loses nothing.
+    e_slip: np.ndarray  # (n,) J
+    e_dash: np.ndarray  # (n,) J
 
 
 class Pairs(NamedTuple):
@@ -45,7 +50,7 @@ class Pairs(NamedTuple):
     pi: np.ndarray  # (m,) int32
     pj: np.ndarray  # (m,) int32
     col_ptr: np.ndarray  # (n+1,) int64
-    col_idx: np.ndarray  # (m,) int64
+    col_idx: np.ndarray  # (m,) int32
     fs: np.ndarray  # (m, 3) shear force on end2
     fn: np.ndarray  # (m,) linear normal force, compression positive
     nold: np.ndarray  # (m, 3) normal of the previous step
@@ -55,8 +60,6 @@ class Pairs(NamedTuple):
     # c = n x F (3:6), arms a1, a2 from the centres to the contact point (6:8).
     # End1 receives -F and torque -a1 c, end2 +F and -a2 c (plus bond moments).
     load: np.ndarray  # (m, 8)
-    e_slip: np.ndarray  # (m,) J
-    e_dash: np.ndarray  # (m,) J
     # Parallel-bond state; length m when bonds are in use, else 0.
     bstate: np.ndarray  # (mb,) int8: 0 none, 1 broken tension, 2 broken shear, 3 bonded
     fbn: np.ndarray  # (mb,) bond normal force, tension positive
@@ -134,15 +137,14 @@ def empty_balls(n: int = 0) -> Balls:
     z3 = lambda: np.zeros((n, 3))  # noqa: E731
     return Balls(z3(), z3(), z3(), z3(), z3(), z3(), z3(), np.zeros(n), np.zeros(n), np.zeros(n),
                  np.zeros(n), np.zeros(n, np.int32), np.zeros(n, np.uint8), np.zeros(n), z3(),
-                 np.zeros(n))
+                 np.zeros(n), np.zeros(n), np.zeros(n))
 
 
 def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
     mb = m if bonds else 0
     return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
-                 np.zeros(n + 1, np.int64), np.zeros(m, np.int64), np.zeros((m, 3)), np.zeros(m),
-                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(m),
-                 np.zeros(m), np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)),
+                 np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros((m, 3)), np.zeros(m),
+                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)),
                  np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
 
 

@@ -10,8 +10,9 @@ Per-contact state (arrays of the contact table, index ``k``; the law itself
 works on scalars and the loops load and store them):
 ``fs[k]`` shear force on end2 (global vector in the contact plane),
 ``fn[k]`` linear normal force (compression positive), ``nold[k]`` the normal of
-the previous step, ``cflag[k]`` bit flags, ``e_slip[k]`` and ``e_dash[k]``
-accumulated slip and dashpot dissipation.
+the previous step, ``cflag[k]`` bit flags. The law returns each step's slip and
+dashpot dissipation; the loops accumulate them (per ball for ball-ball contacts,
+per contact for wall contacts).
 """
 from __future__ import annotations
 

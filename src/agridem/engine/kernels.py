@@ -105,8 +105,8 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
     c_nold = C.nold
     c_cflag = C.cflag
     c_load = C.load
-    c_e_slip = C.e_slip
-    c_e_dash = C.e_dash
+    b_e_slip = B.e_slip
+    b_e_dash = B.e_dash
     c_bstate = C.bstate
     c_fbn = C.fbn
     c_fbs = C.fbs
@@ -130,6 +130,8 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
         t1x = 0.0
         t1y = 0.0
         t1z = 0.0
+        es = 0.0
+        ed = 0.0
         # Ball i's own data, loaded once: the stores of the pair loop would
         # otherwise make numba load them again for every pair.
         xi = b_pos[i, 0]
@@ -200,9 +202,8 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
             c_fs[k, 1] = sy
             c_fs[k, 2] = sz
             c_fn[k] = fn
-            c_e_slip[k] += e_slip
-            if e_dash != 0.0:
-                c_e_dash[k] += e_dash
+            es += e_slip
+            ed += e_dash
             if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
                 (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
                  bx, by, bz) = bond_law(
@@ -251,6 +252,8 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
         b_torque[i, 0] = t1x
         b_torque[i, 1] = t1y
         b_torque[i, 2] = t1z
+        b_e_slip[i] += es
+        b_e_dash[i] += ed
 
 
 @njit(cache=True)
@@ -486,7 +489,7 @@ def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
         ty = b_torque[i, 1]
         tz = b_torque[i, 2]
         for q in range(c_col_ptr[i], c_col_ptr[i + 1]):
-            k = c_col_idx[q]
+            k = np.uint32(c_col_idx[q])
             a = c_load[k, 7]
             fx += c_load[k, 0]
             fy += c_load[k, 1]

@@ -102,24 +102,25 @@ def _sort_row(a, lo, hi):
 
 
 @njit(cache=True, parallel=True)
-def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old, row_ptr,
-               pj, scratch):
+def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old_row_ptr,
+               old_pj, old_bstate, row_ptr, pj, scratch):
     """Count (``pj`` empty; the first ``ROW_CAP`` of each row go to ``scratch``) or
     fill (``row_ptr`` given) the candidate rows."""
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     for c in prange((n + ROWS - 1) // ROWS):
-        _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                         row_ptr, pj, scratch, c * ROWS, min(n, (c + 1) * ROWS), counts)
+        _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+                         old_row_ptr, old_pj, old_bstate, row_ptr, pj, scratch, c * ROWS,
+                         min(n, (c + 1) * ROWS), counts)
     return counts
 
 
 @njit(cache=True)
-def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                     row_ptr, pj, scratch, r0, r1, counts):
+def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+                     old_row_ptr, old_pj, old_bstate, row_ptr, pj, scratch, r0, r1, counts):
     for i in range(r0, r1):
         fill = pj.shape[0] > 0
-        has_bonds = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
+        has_bonds = old_bstate.shape[0] == old_pj.shape[0] and old_pj.shape[0] > 0
         xi = pos[i, 0]
         yi = pos[i, 1]
         zi = pos[i, 2]
@@ -146,11 +147,11 @@ def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, m
                             elif cnt < ROW_CAP:
                                 scratch[i, cnt] = j
                             cnt += 1
-        if has_bonds and i < old.row_ptr.shape[0] - 1:
+        if has_bonds and i < old_row_ptr.shape[0] - 1:
             # An intact bond keeps its pair in the list however far it stretches.
-            for k in range(old.row_ptr[i], old.row_ptr[i + 1]):
-                j = old.pj[k]
-                if old.bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
+            for k in range(old_row_ptr[i], old_row_ptr[i + 1]):
+                j = old_pj[k]
+                if old_bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
                     if fill:
                         pj[base + cnt] = j
                     elif cnt < ROW_CAP:
@@ -174,67 +175,68 @@ def _rows_from_scratch(scratch, row_ptr, out):
 
 
 @njit(cache=True, parallel=True)
-def _merge_pairs(old, new, dropped):
-    """Carry contact state from ``old`` to ``new`` rows with a two-pointer merge.
+def _match_pairs(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj, pi, src,
+                 dropped):
+    """Two-pointer merge of the old and new rows: ``src[k]`` is the old index of new pair
+    ``k`` (-1 for a new candidate), and ``pi`` is filled.
 
-    ``dropped[i]`` receives the dissipated energies of row ``i``'s contacts that
-    leave the list (slip, dashpot, bond breakage), so the ledger keeps them, and
-    in columns 4 and 5 the number of broken-in-tension and broken-in-shear bonds
-    among them, so bond counts survive the pairs' departure.
+    ``dropped[i]`` receives, for row ``i``'s bonds that leave the list, their
+    breakage energy (column 2) and how many of them broke in tension (4) and in
+    shear (5), so the ledger and bond counts survive the pairs' departure.
     """
-    n = new.row_ptr.shape[0] - 1
+    n = row_ptr.shape[0] - 1
     for c in prange((n + ROWS - 1) // ROWS):
-        _merge_pair_rows_range(old, new, dropped, c * ROWS, min(n, (c + 1) * ROWS))
+        _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj,
+                               pi, src, dropped, c * ROWS, min(n, (c + 1) * ROWS))
 
 
 @njit(cache=True)
-def _merge_pair_rows_range(old, new, dropped, r0, r1):
+def _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj, pi,
+                           src, dropped, r0, r1):
+    nold_rows = old_row_ptr.shape[0] - 1
+    bonds_old = old_bstate.shape[0] == old_pj.shape[0] and old_pj.shape[0] > 0
     for i in range(r0, r1):
-        nold_rows = old.row_ptr.shape[0] - 1
-        bonds_old = old.bstate.shape[0] == old.pi.shape[0] and old.pi.shape[0] > 0
-        bonds_new = new.bstate.shape[0] == new.pi.shape[0] and new.pi.shape[0] > 0
-        b = new.row_ptr[i]
-        b1 = new.row_ptr[i + 1]
+        b = row_ptr[i]
+        b1 = row_ptr[i + 1]
         for k in range(b, b1):
-            new.pi[k] = i
+            pi[k] = i
+            src[k] = -1
         if i >= nold_rows:
             continue
-        a = old.row_ptr[i]
-        a1 = old.row_ptr[i + 1]
-        es = 0.0
-        ed = 0.0
         eb = 0.0
         nbt = 0.0
         nbs = 0.0
-        while a < a1:
-            ja = old.pj[a]
-            while b < b1 and new.pj[b] < ja:
+        for a in range(old_row_ptr[i], old_row_ptr[i + 1]):
+            ja = old_pj[a]
+            while b < b1 and pj[b] < ja:
                 b += 1
-            if b < b1 and new.pj[b] == ja:
-                _copy_linear_state(new, b, old, a)
-                _copy_row(new.load, b, old.load, a)
-                if bonds_old and bonds_new:
-                    new.bstate[b] = old.bstate[a]
-                    new.fbn[b] = old.fbn[a]
-                    _copy_row(new.fbs, b, old.fbs, a)
-                    new.mbt[b] = old.mbt[a]
-                    _copy_row(new.mbb, b, old.mbb, a)
-                    new.e_bond_break[b] = old.e_bond_break[a]
-            else:
-                es += old.e_slip[a]
-                ed += old.e_dash[a]
-                if bonds_old:
-                    eb += old.e_bond_break[a]
-                    if old.bstate[a] == BROKEN_TENSION:
-                        nbt += 1.0
-                    elif old.bstate[a] == BROKEN_SHEAR:
-                        nbs += 1.0
-            a += 1
-        dropped[i, 0] += es
-        dropped[i, 1] += ed
+            if b < b1 and pj[b] == ja:
+                src[b] = a
+            elif bonds_old:
+                eb += old_e_bond_break[a]
+                if old_bstate[a] == BROKEN_TENSION:
+                    nbt += 1.0
+                elif old_bstate[a] == BROKEN_SHEAR:
+                    nbs += 1.0
         dropped[i, 2] += eb
         dropped[i, 4] += nbt
         dropped[i, 5] += nbs
+
+
+@njit(cache=True, parallel=True)
+def _gather_rows(old, src, new):
+    """``new[k] = old[src[k]]``, zero where ``src[k] < 0`` (2-d views of any field)."""
+    m = src.shape[0]
+    w = new.shape[1]
+    for c in prange((m + 4096 - 1) // 4096):
+        for k in range(c * 4096, min(m, (c + 1) * 4096)):
+            a = src[k]
+            if a >= 0:
+                for d in range(w):
+                    new[k, d] = old[a, d]
+            else:
+                for d in range(w):
+                    new[k, d] = 0
 
 
 @njit(cache=True, inline="always")
@@ -242,17 +244,6 @@ def _copy_row(dst, b, src, a):
     """dst[b, :] = src[a, :] without building slice views (they are slow in numba)."""
     for d in range(dst.shape[1]):
         dst[b, d] = src[a, d]
-
-
-@njit(cache=True, inline="always")
-def _copy_linear_state(new, b, old, a):
-    """History of the linear part, shared by ball-ball and ball-wall tables."""
-    _copy_row(new.fs, b, old.fs, a)
-    new.fn[b] = old.fn[a]
-    _copy_row(new.nold, b, old.nold, a)
-    new.cflag[b] = old.cflag[a]
-    new.e_slip[b] = old.e_slip[a]
-    new.e_dash[b] = old.e_dash[a]
 
 
 @njit(cache=True)
@@ -264,7 +255,7 @@ def _reverse_index(pj, n):
     for i in range(n):
         col_ptr[i + 1] += col_ptr[i]
     fill = col_ptr[:-1].copy()
-    col_idx = np.empty(m, np.int64)
+    col_idx = np.empty(m, np.int32)
     for k in range(m):
         j = pj[k]
         col_idx[fill[j]] = k
@@ -272,18 +263,30 @@ def _reverse_index(pj, n):
     return col_ptr, col_idx
 
 
-def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs, np.ndarray]:
-    """New candidate pair table with history merged from ``old``.
+# History fields of the pair table, carried from the old table by ``_match_pairs``'s
+# source index (the rest, row_ptr, pi, pj, col_ptr, col_idx, is rebuilt).
+_HISTORY = ("fs", "fn", "nold", "cflag", "load")
+_BOND_HISTORY = ("bstate", "fbn", "fbs", "mbt", "mbb", "e_bond_break")
 
-    Returns the table and the per-ball energies of dropped contacts.
+
+def build_pairs(B: Balls, old: Pairs | dict, margin: float,
+                bonds: bool) -> tuple[Pairs, np.ndarray]:
+    """New candidate pair table with history carried over from ``old``.
+
+    ``old`` may be the table's fields as a dict (``Pairs._asdict()``, nothing else
+    holding them): the dict is then emptied field by field as the new table is
+    filled, so the two tables never coexist whole, which halves a build's peak memory.
+    Returns the table and the per-ball energies and bond counts of dropped contacts.
     """
     from agridem.engine.arrays import empty_pairs
 
+    old = old if isinstance(old, dict) else old._asdict()
     n = B.pos.shape[0]
     # Columns: slip, dashpot, bond-break energy, wall work, dropped broken bonds
     # (tension, shear).
     dropped = np.zeros((max(n, 1), 6))
     if n == 0:
+        old.clear()
         return empty_pairs(0, 0, bonds), dropped
     cs = 2.0 * float(B.radius.max()) + margin
     lo, dims = _grid(B.pos, cs)
@@ -296,23 +299,39 @@ def build_pairs(B: Balls, old: Pairs, margin: float, bonds: bool) -> tuple[Pairs
     srad = B.radius[order]
     row_ptr = np.zeros(n + 1, np.int64)
     scratch = np.empty((n, ROW_CAP), np.int32)
-    counts = _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                        row_ptr, np.zeros(0, np.int32), scratch)
+    old_rows = (old["row_ptr"], old["pj"], old["bstate"])
+    counts = _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+                        *old_rows, row_ptr, np.zeros(0, np.int32), scratch)
     row_ptr[1:] = np.cumsum(counts)
     m = int(row_ptr[-1])
     pj = np.empty(m, np.int32)
     if counts.max() <= ROW_CAP:
         _rows_from_scratch(scratch, row_ptr, pj)
     else:
-        _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, old,
-                   row_ptr, pj, scratch)
-    del scratch  # before the new table: the old and new tables make the peak memory
-    new = empty_pairs(n, m, bonds)._replace(pj=pj)
-    new.row_ptr[:] = row_ptr
-    _merge_pairs(old, new, dropped)
-    col_ptr, col_idx = _reverse_index(new.pj, n)
-    new = new._replace(col_ptr=col_ptr, col_idx=col_idx)
-    return new, dropped
+        _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+                   *old_rows, row_ptr, pj, scratch)
+    del scratch, spos, srad, order, cell_start, counts, old_rows
+    pi = np.empty(m, np.int32)
+    src = np.empty(m, np.int64)
+    bonds_old = len(old["bstate"]) == len(old["pj"]) and len(old["pj"]) > 0
+    _match_pairs(old.pop("row_ptr"), old.pop("pj"), old["bstate"], old["e_bond_break"], row_ptr,
+                 pj, pi, src, dropped)
+    for name in ("pi", "col_ptr", "col_idx"):
+        del old[name]
+    col_ptr, col_idx = _reverse_index(pj, n)
+    new = {"row_ptr": row_ptr, "pi": pi, "pj": pj, "col_ptr": col_ptr, "col_idx": col_idx}
+    template = empty_pairs(0, 0, bonds)._asdict()
+    for name in _HISTORY + _BOND_HISTORY:
+        field = old.pop(name)
+        shape = (m if (bonds or name in _HISTORY) else 0,) + field.shape[1:]
+        out = np.zeros(shape, template[name].dtype)
+        if shape[0] and (bonds_old or name in _HISTORY):
+            width = int(np.prod(shape[1:]))
+            _gather_rows(field.reshape(len(field), width), src, out.reshape(shape[0], width))
+        del field
+        new[name] = out
+    old.clear()
+    return Pairs(**new), dropped
 
 
 # ---------------------------------------------------------------- ball-wall candidates
@@ -454,7 +473,12 @@ def _merge_wall_rows_range(old, new, dropped, r0, r1):
             while b < b1 and new.piece[b] < pa:
                 b += 1
             if b < b1 and new.piece[b] == pa:
-                _copy_linear_state(new, b, old, a)
+                _copy_row(new.fs, b, old.fs, a)
+                new.fn[b] = old.fn[a]
+                _copy_row(new.nold, b, old.nold, a)
+                new.cflag[b] = old.cflag[a]
+                new.e_slip[b] = old.e_slip[a]
+                new.e_dash[b] = old.e_dash[a]
                 _copy_row(new.force, b, old.force, a)
                 new.arm[b] = old.arm[a]
                 _copy_row(new.point, b, old.point, a)

@@ -572,7 +572,10 @@ class Simulation:
                 fbs=np.zeros((len(self.pairs.pi), 3)), mbt=np.zeros(len(self.pairs.pi)),
                 mbb=np.zeros((len(self.pairs.pi), 3)), e_bond_break=np.zeros(len(self.pairs.pi)))
         margin = self._margin()
-        pairs, dropped = build_pairs(self.balls, self.pairs, margin, self.uses_bonds)
+        # The old table goes in as a dict that the build empties field by field, and
+        # nothing else holds it meanwhile: the old and new tables never coexist whole.
+        old_pairs, self.pairs = self.pairs._asdict(), None
+        pairs, dropped = build_pairs(self.balls, old_pairs, margin, self.uses_bonds)
         wc = build_wall_contacts(self.balls, self.walls, self.wall_contacts, margin, dropped)
         self.pairs = pairs
         self.wall_contacts = wc
@@ -849,8 +852,8 @@ class Simulation:
         b, c, wc = self.balls, self.pairs, self.wall_contacts
         ke, pot = M.full_step_energies(b, self.gravity, self.dt)
         strain = M.strain_energy(b, c, wc, self.walls, self.props)
-        slip = self.ledger.slip + float(c.e_slip.sum()) + float(wc.e_slip.sum())
-        dash = self.ledger.dashpot + float(c.e_dash.sum()) + float(wc.e_dash.sum())
+        slip = self.ledger.slip + float(b.e_slip.sum()) + float(wc.e_slip.sum())
+        dash = self.ledger.dashpot + float(b.e_dash.sum()) + float(wc.e_dash.sum())
         bond = self.ledger.bond_break + float(c.e_bond_break.sum())
         damp = float(b.e_damp.sum())
         work = self.ledger.wall_work + float(wc.e_work.sum())

@@ -24,7 +24,9 @@ from agridem.engine.materials import Material
 from agridem.engine.walls import Wall, WallSpec
 from agridem.errors import ConfigError
 
-FORMAT_VERSION = 2  # 2: ball-ball pairs keep one load record (force, n x force, arms)
+# 2: ball-ball pairs keep one load record (force, n x force, arms)
+# 3: slip and dashpot energies of ball-ball contacts are kept per ball (end1), not per pair
+FORMAT_VERSION = 3
 MAGIC = "agridem-checkpoint"
 
 _CONTAINERS = (("balls", A.Balls), ("pairs", A.Pairs), ("wallc", A.WallContacts),
@@ -81,6 +83,16 @@ def _upgrade_pairs_v1(arrays: dict) -> None:
     arrays["pairs.load"] = load
 
 
+def _upgrade_pairs_v2(arrays: dict) -> None:
+    """Format 2 kept the ball-ball slip and dashpot energies per pair; sum them per end1."""
+    n = arrays["balls.radius"].shape[0]
+    pi = arrays["pairs.pi"]
+    for name in ("e_slip", "e_dash"):
+        arrays[f"balls.{name}"] = np.bincount(pi, weights=arrays.pop(f"pairs.{name}"),
+                                              minlength=n).astype(np.float64)
+    arrays["pairs.col_idx"] = arrays["pairs.col_idx"].astype(np.int32)
+
+
 def load_checkpoint(path):
     """Rebuild a :class:`~agridem.engine.simulation.Simulation` from a checkpoint."""
     from agridem.engine.simulation import Ledger, Servo, Simulation
@@ -107,6 +119,8 @@ def load_checkpoint(path):
         arrays = {name: data[name] for name in data.files}
         if meta["format_version"] < 2:
             _upgrade_pairs_v1(arrays)
+        if meta["format_version"] < 3:
+            _upgrade_pairs_v2(arrays)
         for prefix, cls in _CONTAINERS:
             setattr(sim, _ATTR[prefix],
                     cls(*[arrays[f"{prefix}.{name}"].copy() for name in cls._fields]))
