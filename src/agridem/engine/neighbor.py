@@ -239,6 +239,64 @@ def _gather_rows(old, src, new):
                     new[k, d] = 0
 
 
+@njit(cache=True)
+def _remap_in_place(buf, src):
+    """``buf[k] = buf[src[k]]`` for ``k < len(src)`` (zero where ``src[k] < 0``), in place.
+
+    Valid because ``src`` increases over the carried pairs (both tables are sorted
+    by (i, j)): rows that move down are copied in ascending order and rows that
+    move up in descending order, and neither pass can overwrite a row that the
+    other still has to read; new rows are zeroed last.
+    """
+    m = src.shape[0]
+    w = buf.shape[1]
+    for k in range(m):
+        a = src[k]
+        if a > k:
+            for d in range(w):
+                buf[k, d] = buf[a, d]
+    for k in range(m - 1, -1, -1):
+        a = src[k]
+        if 0 <= a < k:
+            for d in range(w):
+                buf[k, d] = buf[a, d]
+    for k in range(m):
+        if src[k] < 0:
+            for d in range(w):
+                buf[k, d] = 0
+
+
+def _capacity_buffer(a: np.ndarray) -> np.ndarray:
+    """The buffer whose leading rows ``a`` is (``a`` itself if it is not such a view)."""
+    b = a.base
+    if (isinstance(b, np.ndarray) and b.dtype == a.dtype and b.shape[1:] == a.shape[1:]
+            and b.flags.c_contiguous and a.flags.c_contiguous
+            and b.__array_interface__["data"][0] == a.__array_interface__["data"][0]):
+        return b
+    return a
+
+
+def _carry(field: np.ndarray, src: np.ndarray, dtype) -> np.ndarray:
+    """The new table's ``field``: row ``k`` is old row ``src[k]`` (zero if new).
+
+    The rows are moved within the old field's buffer when it has room, so a build
+    needs no second copy of the history; otherwise a buffer with room for twice the
+    rows is allocated (``np.zeros``: the operating system maps its unused tail
+    lazily, so the room costs no resident memory until it is used).
+    """
+    m = src.shape[0]
+    tail = field.shape[1:]
+    width = int(np.prod(tail))
+    buf = _capacity_buffer(field)
+    if len(field) and m <= len(buf):
+        _remap_in_place(buf.reshape(len(buf), width), src)
+        return buf[:m]
+    out = np.zeros((2 * m,) + tail, dtype)
+    if len(field):
+        _gather_rows(field.reshape(len(field), width), src, out.reshape(len(out), width))
+    return out[:m]
+
+
 @njit(cache=True, inline="always")
 def _copy_row(dst, b, src, a):
     """dst[b, :] = src[a, :] without building slice views (they are slow in numba)."""
@@ -275,7 +333,8 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
 
     ``old`` may be the table's fields as a dict (``Pairs._asdict()``, nothing else
     holding them): the dict is then emptied field by field as the new table is
-    filled, so the two tables never coexist whole, which halves a build's peak memory.
+    filled, and each history field is rewritten within its own buffer when that has
+    room (:func:`_carry`), so a build never holds two copies of the contact history.
     Returns the table and the per-ball energies and bond counts of dropped contacts.
     """
     from agridem.engine.arrays import empty_pairs
@@ -312,8 +371,7 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
                    *old_rows, row_ptr, pj, scratch)
     del scratch, spos, srad, order, cell_start, counts, old_rows
     pi = np.empty(m, np.int32)
-    src = np.empty(m, np.int64)
-    bonds_old = len(old["bstate"]) == len(old["pj"]) and len(old["pj"]) > 0
+    src = np.empty(m, np.int32)
     _match_pairs(old.pop("row_ptr"), old.pop("pj"), old["bstate"], old["e_bond_break"], row_ptr,
                  pj, pi, src, dropped)
     for name in ("pi", "col_ptr", "col_idx"):
@@ -323,13 +381,12 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
     template = empty_pairs(0, 0, bonds)._asdict()
     for name in _HISTORY + _BOND_HISTORY:
         field = old.pop(name)
-        shape = (m if (bonds or name in _HISTORY) else 0,) + field.shape[1:]
-        out = np.zeros(shape, template[name].dtype)
-        if shape[0] and (bonds_old or name in _HISTORY):
-            width = int(np.prod(shape[1:]))
-            _gather_rows(field.reshape(len(field), width), src, out.reshape(shape[0], width))
+        dtype = template[name].dtype
+        if name in _HISTORY or bonds:
+            new[name] = _carry(field, src, dtype)
+        else:
+            new[name] = np.zeros(((m if bonds else 0),) + field.shape[1:], dtype)
         del field
-        new[name] = out
     old.clear()
     return Pairs(**new), dropped
 

@@ -1,0 +1,54 @@
+"""Neighbour builds carry contact history in place; the physics must not notice it."""
+import numpy as np
+import pytest
+
+from agridem.engine import neighbor
+from agridem.engine.neighbor import _remap_in_place
+from tests.test_ordering import _shuffled_bed
+
+
+def test_in_place_remap_equals_a_gather():
+    """Any increasing map from old to new rows, growing or shrinking the table."""
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        m_old, m_new = rng.integers(0, 40, size=2)
+        carried = rng.integers(0, min(m_old, m_new) + 1)
+        src = np.full(m_new, -1, np.int32)
+        src[np.sort(rng.choice(m_new, carried, replace=False))] = np.sort(
+            rng.choice(m_old, carried, replace=False))
+        width = int(rng.integers(1, 9))
+        buf = rng.random((max(m_old, m_new) + int(rng.integers(0, 4)), width))
+        old = buf[:m_old].copy()
+        expected = np.zeros((m_new, width))
+        expected[src >= 0] = old[src[src >= 0]]
+        _remap_in_place(buf, src)
+        np.testing.assert_array_equal(buf[:m_new], expected)
+
+
+def _state(sim):
+    c = sim.pairs
+    return [sim.balls.pos, sim.balls.vel, sim.balls.spin, c.pi, c.pj, c.fs, c.fn, c.nold,
+            c.cflag, c.load, c.bstate, c.fbn, c.fbs, c.mbb, c.mbt, sim.balls.e_slip]
+
+
+@pytest.mark.parametrize("bonded", [False, True])
+def test_builds_in_place_match_builds_into_new_arrays(bonded, monkeypatch):
+    def run(sim):
+        for _ in range(4):  # forced rebuilds too: the bonded lattice barely moves
+            sim.rebuild_neighbours()
+            sim.run(500)
+
+    in_place = _shuffled_bed(bonded)
+    copied = _shuffled_bed(bonded)
+    builds = in_place.n_builds
+    fs_buffer = neighbor._capacity_buffer(in_place.pairs.fs)
+    in_place.rebuild_neighbours()
+    assert np.shares_memory(in_place.pairs.fs, fs_buffer)  # no second copy of the history
+    run(in_place)
+    # The reference: every build writes the history into freshly allocated arrays.
+    monkeypatch.setattr(neighbor, "_capacity_buffer", lambda a: a[:0])
+    copied.rebuild_neighbours()
+    run(copied)
+    assert in_place.n_builds - builds >= 5
+    for a, b in zip(_state(in_place), _state(copied)):
+        np.testing.assert_array_equal(a, b)
