@@ -23,10 +23,11 @@ from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION
 # Rows per parallel task: the row kernels take whole tables as arguments, and
 # passing those per row would cost more than the work.
 ROWS = 256
-# Candidates per ball kept by the counting pass (monosized balls with the default
-# skin have at most 12 ball and a few wall candidates): when no row is longer, the
-# rows are copied from this scratch instead of searching a second time.
-ROW_CAP = 16
+# Candidates per ball kept by the counting pass (a row holds only the pairs i < j:
+# in B1's settled bed, skin a quarter diameter, the longest has 10; wall rows have
+# a few): when no row is longer, the rows are copied from this scratch instead of
+# searching a second time.
+ROW_CAP = 12
 
 
 @njit(cache=True)
@@ -180,7 +181,7 @@ def _match_pairs(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj,
     """Two-pointer merge of the old and new rows: ``src[k]`` is the old index of new pair
     ``k`` (-1 for a new candidate), and ``pi`` is filled.
 
-    ``dropped[i]`` receives, for row ``i``'s bonds that leave the list, their
+    ``dropped[c]`` receives, for the bonds of chunk ``c``'s rows that leave the list, their
     breakage energy (column 2) and how many of them broke in tension (4) and in
     shear (5), so the ledger and bond counts survive the pairs' departure.
     """
@@ -218,9 +219,9 @@ def _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, ro
                     nbt += 1.0
                 elif old_bstate[a] == BROKEN_SHEAR:
                     nbs += 1.0
-        dropped[i, 2] += eb
-        dropped[i, 4] += nbt
-        dropped[i, 5] += nbs
+        dropped[r0 // ROWS, 2] += eb
+        dropped[r0 // ROWS, 4] += nbt
+        dropped[r0 // ROWS, 5] += nbs
 
 
 @njit(cache=True, parallel=True)
@@ -335,7 +336,8 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
     holding them): the dict is then emptied field by field as the new table is
     filled, and each history field is rewritten within its own buffer when that has
     room (:func:`_carry`), so a build never holds two copies of the contact history.
-    Returns the table and the per-ball energies and bond counts of dropped contacts.
+    Returns the table and the energies and bond counts of the dropped contacts, per
+    chunk of ``ROWS`` balls (each chunk is one task, so its row is written by one thread).
     """
     from agridem.engine.arrays import empty_pairs
 
@@ -343,7 +345,7 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
     n = B.pos.shape[0]
     # Columns: slip, dashpot, bond-break energy, wall work, dropped broken bonds
     # (tension, shear).
-    dropped = np.zeros((max(n, 1), 6))
+    dropped = np.zeros(((n + ROWS - 1) // ROWS + 1, 6))
     if n == 0:
         old.clear()
         return empty_pairs(0, 0, bonds), dropped
@@ -546,9 +548,9 @@ def _merge_wall_rows_range(old, new, dropped, r0, r1):
                 ed += old.e_dash[a]
                 ew += old.e_work[a]
             a += 1
-        dropped[i, 0] += es
-        dropped[i, 1] += ed
-        dropped[i, 3] += ew
+        dropped[r0 // ROWS, 0] += es
+        dropped[r0 // ROWS, 1] += ed
+        dropped[r0 // ROWS, 3] += ew
 
 
 def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,
