@@ -52,3 +52,39 @@ def test_builds_in_place_match_builds_into_new_arrays(bonded, monkeypatch):
     assert in_place.n_builds - builds >= 5
     for a, b in zip(_state(in_place), _state(copied)):
         np.testing.assert_array_equal(a, b)
+
+
+def test_format_2_checkpoints_load_with_per_ball_energies(tmp_path):
+    """Format 2 kept the ball-ball slip and dashpot energies per pair (and col_idx as
+    int64): a run restored from one continues as the uninterrupted run does, and the
+    energy ledger keeps every joule."""
+    import json
+
+    sim = _shuffled_bed(False)
+    assert sim.energy()["slip"] > 0.0 and sim.energy()["dashpot"] == 0.0
+    path = tmp_path / "v3.npz"
+    sim.save_checkpoint(path)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(bytes(arrays["meta"]).decode())
+    meta["format_version"] = 2
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    # Spread each ball's sums over its pairs, as format 2 held them per pair.
+    pi = arrays["pairs.pi"]
+    rows = np.bincount(pi, minlength=sim.n_balls)
+    for name in ("e_slip", "e_dash"):
+        per_ball = arrays.pop(f"balls.{name}")
+        share = np.where(rows > 0, per_ball / np.maximum(rows, 1), 0.0)
+        arrays[f"pairs.{name}"] = share[pi]
+        assert np.all(per_ball[rows == 0] == 0.0)
+    arrays["pairs.col_idx"] = arrays["pairs.col_idx"].astype(np.int64)
+    old = tmp_path / "v2.npz"
+    np.savez(old, **arrays)
+    restored = type(sim).load_checkpoint(old)
+    assert restored.pairs.col_idx.dtype == np.int32
+    for key in ("slip", "dashpot", "balance"):
+        assert restored.energy()[key] == pytest.approx(sim.energy()[key], rel=1e-12, abs=1e-18)
+    sim.run(300)
+    restored.run(300)
+    np.testing.assert_array_equal(restored.balls.pos, sim.balls.pos)
+    assert restored.energy()["slip"] == pytest.approx(sim.energy()["slip"], rel=1e-12)
