@@ -88,3 +88,38 @@ def test_format_2_checkpoints_load_with_per_ball_energies(tmp_path):
     restored.run(300)
     np.testing.assert_array_equal(restored.balls.pos, sim.balls.pos)
     assert restored.energy()["slip"] == pytest.approx(sim.energy()["slip"], rel=1e-12)
+
+
+def test_an_interrupted_build_keeps_the_table_or_says_it_is_lost(monkeypatch):
+    from agridem.errors import SimulationError
+
+    sim = _shuffled_bed(False)
+    before = {k: v.copy() for k, v in sim.pairs._asdict().items()}
+
+    def fail(*args):
+        raise KeyboardInterrupt
+
+    # Before any history has moved: the old table is put back whole.
+    with monkeypatch.context() as m:
+        m.setattr(neighbor, "_match_pairs", fail)
+        with pytest.raises(KeyboardInterrupt):
+            sim.rebuild_neighbours()
+    for k, v in sim.pairs._asdict().items():
+        np.testing.assert_array_equal(v, before[k])
+    # Once it has: the run stops with a diagnosis and a consistent (empty) table.
+    calls = []
+
+    def fail_second(*args):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return carry(*args)
+
+    carry = neighbor._carry
+    monkeypatch.setattr(neighbor, "_carry", fail_second)
+    with pytest.raises(SimulationError, match="reload the last checkpoint"):
+        sim.rebuild_neighbours()
+    assert len(sim.pairs.pi) == 0
+    monkeypatch.undo()
+    sim.run(10)
+    assert sim.contact_counts()[0] > 100

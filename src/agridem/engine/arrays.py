@@ -43,7 +43,9 @@ class Pairs(NamedTuple):
 
     ``col_ptr``/``col_idx`` list, for every ball, the pairs in which it is end2,
     in ascending pair order, so forces are gathered in a fixed order whatever
-    the thread count.
+    the thread count. The history fields may be the leading rows of larger
+    buffers: a neighbour build rewrites them in place and grows into the room
+    (:func:`agridem.engine.neighbor.build_pairs`).
     """
 
     row_ptr: np.ndarray  # (n+1,) int64

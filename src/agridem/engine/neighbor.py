@@ -374,9 +374,9 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
     del scratch, spos, srad, order, cell_start, counts, old_rows
     pi = np.empty(m, np.int32)
     src = np.empty(m, np.int32)
-    _match_pairs(old.pop("row_ptr"), old.pop("pj"), old["bstate"], old["e_bond_break"], row_ptr,
-                 pj, pi, src, dropped)
-    for name in ("pi", "col_ptr", "col_idx"):
+    _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj, pi,
+                 src, dropped)
+    for name in ("row_ptr", "pj", "pi", "col_ptr", "col_idx"):
         del old[name]
     col_ptr, col_idx = _reverse_index(pj, n)
     new = {"row_ptr": row_ptr, "pi": pi, "pj": pj, "col_ptr": col_ptr, "col_idx": col_idx}

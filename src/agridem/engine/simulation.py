@@ -575,7 +575,18 @@ class Simulation:
         # The old table goes in as a dict that the build empties field by field, and
         # nothing else holds it meanwhile: the old and new tables never coexist whole.
         old_pairs, self.pairs = self.pairs._asdict(), None
-        pairs, dropped = build_pairs(self.balls, old_pairs, margin, self.uses_bonds)
+        try:
+            pairs, dropped = build_pairs(self.balls, old_pairs, margin, self.uses_bonds)
+        except BaseException as exc:
+            if len(old_pairs) == len(A.Pairs._fields):  # nothing consumed yet
+                self.pairs = A.Pairs(**old_pairs)
+                raise
+            self.pairs = A.empty_pairs(self.n_balls, 0, self.uses_bonds)
+            self._needs_build = True
+            raise SimulationError(
+                f"a neighbour build was interrupted at step {self.step} after it had started "
+                "to move the contact history: the contacts now restart without it; reload "
+                "the last checkpoint to continue the run as it was") from exc
         wc = build_wall_contacts(self.balls, self.walls, self.wall_contacts, margin, dropped)
         self.pairs = pairs
         self.wall_contacts = wc
