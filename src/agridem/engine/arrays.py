@@ -146,8 +146,8 @@ def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
     mb = m if bonds else 0
     return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
                  np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros((m, 3)), np.zeros(m),
-                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)),
-                 np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
+                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(mb, np.int8),
+                 np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
 
 
 def empty_wall_contacts(n: int, m: int = 0) -> WallContacts:
