@@ -277,7 +277,7 @@ def _capacity_buffer(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _carry(field: np.ndarray, src: np.ndarray, dtype) -> np.ndarray:
+def _carry(field: np.ndarray, src: np.ndarray) -> np.ndarray:
     """The new table's ``field``: row ``k`` is old row ``src[k]`` (zero if new).
 
     The rows are moved within the old field's buffer when it has room, so a build
@@ -292,7 +292,7 @@ def _carry(field: np.ndarray, src: np.ndarray, dtype) -> np.ndarray:
     if len(field) and m <= len(buf):
         _remap_in_place(buf.reshape(len(buf), width), src)
         return buf[:m]
-    out = np.zeros((2 * m,) + tail, dtype)
+    out = np.zeros((2 * m,) + tail, field.dtype)
     if len(field):
         _gather_rows(field.reshape(len(field), width), src, out.reshape(len(out), width))
     return out[:m]
@@ -380,14 +380,12 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
         del old[name]
     col_ptr, col_idx = _reverse_index(pj, n)
     new = {"row_ptr": row_ptr, "pi": pi, "pj": pj, "col_ptr": col_ptr, "col_idx": col_idx}
-    template = empty_pairs(0, 0, bonds)._asdict()
     for name in _HISTORY + _BOND_HISTORY:
         field = old.pop(name)
-        dtype = template[name].dtype
         if name in _HISTORY or bonds:
-            new[name] = _carry(field, src, dtype)
+            new[name] = _carry(field, src)
         else:
-            new[name] = np.zeros(((m if bonds else 0),) + field.shape[1:], dtype)
+            new[name] = np.zeros((0,) + field.shape[1:], field.dtype)
         del field
     old.clear()
     return Pairs(**new), dropped

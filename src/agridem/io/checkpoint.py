@@ -89,7 +89,7 @@ def _upgrade_pairs_v2(arrays: dict) -> None:
     pi = arrays["pairs.pi"]
     for name in ("e_slip", "e_dash"):
         arrays[f"balls.{name}"] = np.bincount(pi, weights=arrays.pop(f"pairs.{name}"),
-                                              minlength=n).astype(np.float64)
+                                              minlength=n)
     arrays["pairs.col_idx"] = arrays["pairs.col_idx"].astype(np.int32)
 
 
