@@ -1,8 +1,14 @@
 """Neighbour builds carry contact history in place; the physics must not notice it."""
+import math
+
 import numpy as np
 import pytest
 
+from agridem.bench import build_b1
 from agridem.engine import neighbor
+from agridem.engine.materials import Material
+from agridem.engine.simulation import Simulation
+from agridem.errors import ConfigError
 from agridem.engine.neighbor import _remap_in_place
 from tests.test_ordering import _shuffled_bed
 
@@ -123,3 +129,69 @@ def test_an_interrupted_build_keeps_the_table_or_says_it_is_lost(monkeypatch):
     monkeypatch.undo()
     sim.run(10)
     assert sim.contact_counts()[0] > 100
+
+
+def _every_candidate(monkeypatch):
+    monkeypatch.setattr(Simulation, "_active_skin", lambda self: math.inf)
+
+
+def _bed(kind):
+    if kind == "b1":  # 2,500 balls: the parallel kernels (smaller models run serially)
+        sim = build_b1(2500)
+        sim.run(1500)
+        return sim
+    return _shuffled_bed(kind == "bonded")
+
+
+@pytest.mark.parametrize("kind, active_skin", [("loose", None), ("loose", 2e-7),
+                                               ("bonded", None), ("b1", None)])
+def test_the_active_list_changes_no_bit(kind, active_skin, monkeypatch):
+    """Leaving far candidates out of the pair pass (the second level of the Verlet list)
+    gives the run that tests every candidate, bit for bit; 2e-7 m refilters often."""
+    def run(sim):
+        sim.active_skin = active_skin
+        for _ in range(3):
+            sim.run(700)
+
+    filtered = _bed(kind)
+    run(filtered)
+    if kind != "bonded":  # the lattice's candidates are all bonded, so all stay active
+        listed = np.zeros(len(filtered.pairs.pj), bool)
+        a = filtered._active
+        for i in range(filtered.n_balls):
+            r0 = filtered.pairs.row_ptr[i]
+            listed[a.k[r0:r0 + a.count[i]]] = True
+        assert listed.sum() < len(listed)
+        assert listed[filtered.pairs.cflag != 0].all()
+    with monkeypatch.context() as m:
+        _every_candidate(m)
+        reference = _bed(kind)
+        run(reference)
+    for x, y in zip(_state(filtered), _state(reference)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_a_pair_left_out_is_listed_again_before_it_touches(monkeypatch):
+    """Two balls close a 0.8 mm gap and collide within one cycle loop: the balls move
+    far more than the active skin, so only refiltering catches the contact."""
+    def collide():
+        sim = Simulation(gravity=(0.0, 0.0, 0.0), dt=2e-6, skin=2e-3, active_skin=2e-5)
+        sim.add_material(Material("g", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
+        sim.add_balls(np.array([[0.0, 0.0, 0.0], [2.8e-3, 0.0, 0.0]]), 1e-3, "g",
+                      velocity=np.array([[0.2, 0.0, 0.0], [-0.2, 0.0, 0.0]]))
+        sim.run(1999)  # one cycle loop: the health check comes at step 2000
+        return sim
+
+    hit = collide()
+    assert hit.balls.vel[0, 0] < 0.0 < hit.balls.vel[1, 0]  # they met and came apart
+    with monkeypatch.context() as m:
+        _every_candidate(m)
+        reference = collide()
+    for x, y in zip(_state(hit), _state(reference)):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1e-5, float("nan")])
+def test_a_bad_active_skin_is_refused(bad):
+    with pytest.raises(ConfigError, match="active_skin"):
+        Simulation(active_skin=bad)

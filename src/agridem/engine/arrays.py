@@ -81,6 +81,18 @@ class Pairs(NamedTuple):
         return self.load[:, 6:8]
 
 
+class Active(NamedTuple):
+    """The second level of the Verlet list: in every row of :class:`Pairs`, the
+    candidates that can touch before some ball has moved half the active skin
+    (:func:`agridem.engine.kernels.filter_active`). Scratch, refreshed whenever
+    the cycle loop starts, so it is not part of a checkpoint.
+    """
+
+    count: np.ndarray  # (n,) int32 active candidates of row i
+    k: np.ndarray  # (>= m,) int32 their pair indices, from row_ptr[i] on
+    offset: np.ndarray  # (n, 3) float32 p - p_build at the last filter
+
+
 class WallContacts(NamedTuple):
     """Ball-wall-piece candidates, sorted by (ball, piece), CSR by ball."""
 
@@ -148,6 +160,16 @@ def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
                  np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros((m, 3)), np.zeros(m),
                  np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(mb, np.int8),
                  np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
+
+
+def active_for(active: Active | None, n: int, m: int) -> Active:
+    """``active`` if it fits ``n`` balls and ``m`` pairs, else a new one, with room for
+    25 % more pairs (growth between builds then reuses it; ``np.zeros`` room is not
+    resident until it is used)."""
+    if active is not None and active.count.shape[0] == n and active.k.shape[0] >= m:
+        return active
+    return Active(np.zeros(n, np.int32), np.zeros(m + m // 4, np.int32),
+                  np.zeros((n, 3), np.float32))
 
 
 def empty_wall_contacts(n: int, m: int = 0) -> WallContacts:

@@ -2,10 +2,11 @@
 
 A cycle is three passes over flat arrays:
 
-1. :func:`pair_forces` - every ball's row of candidate pairs (``i < j``), in
-   parallel: geometry, relative motion, contact laws; the pair's load (force,
-   n x force, arms) is stored once, as one record, and end1's share is summed,
-   after gravity, into ball ``i``.
+1. :func:`pair_forces` - every ball's row of active candidate pairs (``i < j``;
+   :func:`filter_active` leaves out those that cannot touch before the next
+   filter), in parallel: geometry, relative motion, contact laws; the pair's load
+   (force, n x force, arms) is stored once, as one record, and end1's share is
+   summed, after gravity, into ball ``i``.
 2. :func:`advance_balls` - every ball, in parallel: gather the pairs where it is
    end2 in a fixed order, resolve and compute its wall contacts, apply local
    damping, kick and drift. Each wall contact belongs to one ball, so nothing
@@ -61,9 +62,9 @@ CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on 
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, props, gravity, dt):
-    """Forces of all ball-ball candidate pairs, row by row (ball ``i`` and its pairs
-    ``i < j``).
+def pair_forces(B, C, A, props, gravity, dt):
+    """Forces of the active ball-ball candidate pairs (``A``, see :func:`filter_active`),
+    row by row (ball ``i`` and its pairs ``i < j``).
 
     Each pair's load record ``C.load`` is stored once (for end2's gather and for
     the monitors); end1's share, with gravity, is summed on the way into
@@ -74,19 +75,90 @@ def pair_forces(B, C, props, gravity, dt):
     """
     n = B.pos.shape[0]
     for c in prange((n + CHUNK - 1) // CHUNK):
-        _pair_rows(B, C, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
+        _pair_rows(B, C, A, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 @njit(cache=True)
-def pair_forces_serial(B, C, props, gravity, dt):
+def pair_forces_serial(B, C, A, props, gravity, dt):
     """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
     n = B.pos.shape[0]
     for c in range((n + CHUNK - 1) // CHUNK):
-        _pair_rows(B, C, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
+        _pair_rows(B, C, A, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
+
+
+@njit(cache=True, parallel=True)
+def filter_active(B, C, A, props, active_skin):
+    """Second level of the Verlet list: list, in every row, the candidates that can
+    touch before some ball has moved ``active_skin / 2`` from where it is now.
+
+    A candidate is left out when it is not in contact (``cflag`` 0), not bonded,
+    and its gap beyond the reference gap exceeds ``active_skin``: until a ball
+    has moved that far, such a pair stays out of reach, and the pair pass would
+    only test its distance and store nothing, so leaving it out changes no bit of
+    the results. Row ``i``'s active candidates are ``A.k[row_ptr[i] : row_ptr[i]
+    + A.count[i]]``, in ascending order; ``A.offset`` keeps every ball's
+    displacement since the build, as of this filter (``p - p_build`` is small, so
+    float32 holds it to 1e-7 of the skin).
+    """
+    n = B.pos.shape[0]
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
+
+
+@njit(cache=True)
+def filter_active_serial(B, C, A, props, active_skin):
+    """:func:`filter_active` on the calling thread."""
+    n = B.pos.shape[0]
+    for c in range((n + CHUNK - 1) // CHUNK):
+        _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
+
+
+@njit(cache=True)
+def _filter_rows(B, C, A, props, active_skin, r0, r1):
+    b_pos = B.pos
+    b_pos_build = B.pos_build
+    b_radius = B.radius
+    b_material = B.material
+    c_row_ptr = C.row_ptr
+    c_pj = C.pj
+    c_cflag = C.cflag
+    c_bstate = C.bstate
+    a_count = A.count
+    a_k = A.k
+    a_offset = A.offset
+    has_bonds = c_bstate.shape[0] == c_pj.shape[0] and c_pj.shape[0] > 0
+    for ii in range(r0, r1):
+        i = np.uint32(ii)
+        xi = b_pos[i, 0]
+        yi = b_pos[i, 1]
+        zi = b_pos[i, 2]
+        ri = b_radius[i]
+        mi = b_material[i]
+        base = c_row_ptr[i]
+        cnt = 0
+        for kk in range(base, c_row_ptr[i + 1]):
+            k = np.uint64(kk)
+            keep = c_cflag[k] != 0 or (has_bonds and c_bstate[k] == BONDED)
+            if not keep:
+                j = np.uint32(c_pj[k])
+                reach = ri + b_radius[j] + props[mi, b_material[j], P_RGAP]
+                if reach >= 0.0:
+                    dx = b_pos[j, 0] - xi
+                    dy = b_pos[j, 1] - yi
+                    dz = b_pos[j, 2] - zi
+                    near = reach + active_skin
+                    keep = dx * dx + dy * dy + dz * dz <= near * near
+            # Written whatever keep says, and counted only when kept: no branch on it.
+            a_k[base + cnt] = kk
+            cnt += 1 if keep else 0
+        a_count[i] = cnt
+        a_offset[i, 0] = xi - b_pos_build[i, 0]
+        a_offset[i, 1] = yi - b_pos_build[i, 1]
+        a_offset[i, 2] = zi - b_pos_build[i, 2]
 
 
 @njit(cache=True, fastmath=FAST)
-def _pair_rows(B, C, props, gravity, dt, r0, r1):
+def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store.
     b_pos = B.pos
@@ -113,6 +185,8 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
     c_mbt = C.mbt
     c_mbb = C.mbb
     c_e_bond_break = C.e_bond_break
+    a_count = A.count
+    a_k = A.k
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     g0 = gravity[0]
@@ -146,8 +220,9 @@ def _pair_rows(B, C, props, gravity, dt, r0, r1):
         wi0 = b_spin[i, 0]
         wi1 = b_spin[i, 1]
         wi2 = b_spin[i, 2]
-        for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
-            k = np.uint64(kk)
+        base = c_row_ptr[i]
+        for q in range(base, base + a_count[i]):
+            k = np.uint64(a_k[q])
             j = np.uint32(c_pj[k])
             dx = b_pos[j, 0] - xi
             dy = b_pos[j, 1] - yi
@@ -401,28 +476,30 @@ def _damped_kick(f, v, alpha, inv_m, dt, fixed):
 
 
 @njit(cache=True, parallel=True)
-def advance_balls(B, C, WC, Wl, props, dt, chunk_max):
+def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max):
     """Gather the end2 pair forces, compute wall contacts, damp, kick and drift every
     ball (gravity and the end1 pair forces are in ``B.force`` from :func:`pair_forces`).
 
     ``chunk_max[c, 0]`` receives the largest squared displacement since the
-    last build in chunk ``c``, ``chunk_max[c, 1]`` a non-finite flag.
+    last build in chunk ``c``, ``chunk_max[c, 1]`` a non-finite flag,
+    ``chunk_max[c, 2]`` the largest squared displacement since the last
+    :func:`filter_active`.
     """
     n = B.pos.shape[0]
     for c in prange((n + CHUNK - 1) // CHUNK):
-        _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c)
+        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
 
 
 @njit(cache=True)
-def advance_balls_serial(B, C, WC, Wl, props, dt, chunk_max):
+def advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max):
     """:func:`advance_balls` on the calling thread."""
     n = B.pos.shape[0]
     for c in range((n + CHUNK - 1) // CHUNK):
-        _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c)
+        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
 
 
 @njit(cache=True, fastmath=FAST)
-def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
+def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store.
     b_pos = B.pos
@@ -440,6 +517,7 @@ def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
     b_damping = B.damping
     b_pos_build = B.pos_build
     b_e_damp = B.e_damp
+    a_offset = A.offset
     c_row_ptr = C.row_ptr
     c_pi = C.pi
     c_col_ptr = C.col_ptr
@@ -479,6 +557,7 @@ def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
     has_moment = c_mbb.shape[0] == c_pi.shape[0] and c_pi.shape[0] > 0
     dmax = 0.0
     bad = 0.0
+    amax = 0.0
     for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
         # Gravity and the pairs where i is end1 were summed by the pair pass; add the
         # pairs where it is end2 (+F, arm aj along -n).
@@ -619,6 +698,9 @@ def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
         bx = b_pos_build[i, 0]
         by = b_pos_build[i, 1]
         bz = b_pos_build[i, 2]
+        ox = a_offset[i, 0]
+        oy = a_offset[i, 1]
+        oz = a_offset[i, 2]
         ax, vx, e0 = _damped_kick(fx, vx, alpha, im, dt, (fixed & 1) != 0)
         wx, sx, e3 = _damped_kick(tx, sx, alpha, ii, dt, (fixed & 8) != 0)
         ay, vy, e1 = _damped_kick(fy, vy, alpha, im, dt, (fixed & 2) != 0)
@@ -658,8 +740,13 @@ def _advance_chunk(B, C, WC, Wl, props, dt, chunk_max, c):
             dmax = d2
         elif not (d2 <= dmax):
             bad = 1.0
+        ex -= ox
+        ey -= oy
+        ez -= oz
+        amax = max(amax, ex * ex + ey * ey + ez * ez)
     chunk_max[c, 0] = dmax
     chunk_max[c, 1] = bad
+    chunk_max[c, 2] = amax
 
 
 @njit(cache=True, inline="always")
@@ -851,8 +938,15 @@ def advance_walls(WC, Wl, B, props, dt):
 
 
 @njit(cache=True)
-def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_disp):
+def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, chunk_max,
+               wall_disp):
     """Run up to ``nsteps`` cycles; stop after a step that needs a neighbour rebuild.
+
+    The active candidates (:func:`filter_active`) are listed on entry, so nothing
+    done between calls can leave them stale, and again whenever some ball has
+    moved ``0.45 active_skin`` since: a pair left out is then still more than
+    ``0.1 active_skin`` out of reach, far more than the round-off of the test.
+    ``active_skin = inf`` keeps every candidate.
 
     Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
     2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
@@ -864,30 +958,44 @@ def run_cycles(B, C, WC, Wl, props, gravity, dt, skin, nsteps, chunk_max, wall_d
     # serial kernels whenever numba has one thread was measured: faster for a
     # falling 2,500-ball bed, 6 % slower on the settled 10,000-ball B1 bed.)
     serial = B.pos.shape[0] < SERIAL_BELOW
+    refilter2 = (0.45 * active_skin) ** 2
     for s in range(nsteps):
+        if s == 0:
+            if serial:
+                filter_active_serial(B, C, A, props, active_skin)
+            else:
+                filter_active(B, C, A, props, active_skin)
         if serial:
-            pair_forces_serial(B, C, props, gravity, dt)
-            advance_balls_serial(B, C, WC, Wl, props, dt, chunk_max)
+            pair_forces_serial(B, C, A, props, gravity, dt)
+            advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
         else:
-            pair_forces(B, C, props, gravity, dt)
-            advance_balls(B, C, WC, Wl, props, dt, chunk_max)
+            pair_forces(B, C, A, props, gravity, dt)
+            advance_balls(B, C, A, WC, Wl, props, dt, chunk_max)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw
         dmax2 = 0.0
         bad = 0.0
+        amax2 = 0.0
         for c in range(nchunks):
             if chunk_max[c, 0] > dmax2:
                 dmax2 = chunk_max[c, 0]
             if chunk_max[c, 1] > bad:
                 bad = chunk_max[c, 1]
+            if chunk_max[c, 2] > amax2:
+                amax2 = chunk_max[c, 2]
         if bad > 0.0:
             return s + 1, 2
         dmax = math.sqrt(dmax2)
         if 2.0 * dmax > skin or dmax + wall_disp[0] > skin:
             return s + 1, 1
+        if amax2 > refilter2 and s + 1 < nsteps:
+            if serial:
+                filter_active_serial(B, C, A, props, active_skin)
+            else:
+                filter_active(B, C, A, props, active_skin)
     return nsteps, 0
 
 
 def chunk_buffer(n: int) -> np.ndarray:
-    return np.zeros((max(1, (n + CHUNK - 1) // CHUNK), 2))
+    return np.zeros((max(1, (n + CHUNK - 1) // CHUNK), 3))

@@ -171,6 +171,12 @@ class Simulation:
     dt : fixed timestep (s); ``None`` for the automatic critical timestep
         (physics.md 4.3) times ``safety_factor``, refreshed every ``dt_interval`` steps.
     skin : Verlet skin (m); default 0.2 x the mean ball radius at the first build.
+    active_skin : skin of the second, per-step level of the Verlet list (m);
+        default ``0.1 skin``. Each cycle loop, and again whenever some ball has moved
+        ``0.45 active_skin``, the candidates more than ``active_skin`` out of reach
+        (and not in contact, not bonded) are left out of the pair pass; it would
+        only have tested their distance. Results do not depend on it (bitwise);
+        the speed does. ``inf`` (or anything >= ``skin``) keeps every candidate.
     convention : stiffness inheritance, ``"harmonic"`` (the paper's Table 7) or
         ``"pfc-series"`` (PFC per-ball surface properties).
     density_scale : global inertial mass factor (quasi-static work only, 4.4).
@@ -179,7 +185,8 @@ class Simulation:
     """
 
     def __init__(self, gravity=(0.0, 0.0, -9.81), dt: float | None = None, *,
-                 skin: float | None = None, safety_factor: float = 0.8,
+                 skin: float | None = None, active_skin: float | None = None,
+                 safety_factor: float = 0.8,
                  dt_interval: int = 100, convention: str = "harmonic",
                  density_scale: float = 1.0, threads: int | None = None, seed: int = 0,
                  domain: tuple | None = None):
@@ -189,6 +196,11 @@ class Simulation:
             raise ConfigError(f"dt = {dt} must be > 0 s (or None for automatic)")
         if not 0 < safety_factor <= 1:
             raise ConfigError(f"safety_factor = {safety_factor} must be in (0, 1]")
+        if skin is not None and not skin > 0:
+            raise ConfigError(f"skin = {skin} must be > 0 m")
+        if active_skin is not None and not active_skin > 0:
+            raise ConfigError(f"active_skin = {active_skin} must be > 0 m (inf keeps every "
+                              "candidate)")
         if not density_scale >= 1:
             raise ConfigError(f"density_scale = {density_scale} must be >= 1")
         self.gravity = np.asarray(gravity, float).reshape(3)
@@ -199,6 +211,7 @@ class Simulation:
         self.convention = convention
         self.density_scale = float(density_scale)
         self.skin = skin
+        self.active_skin = active_skin
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.domain = domain
@@ -223,6 +236,7 @@ class Simulation:
         self._needs_build = True
         self._wall_disp = np.zeros(1)
         self._chunk = chunk_buffer(0)
+        self._active: A.Active | None = None
         self.wall_time = 0.0
 
     # ------------------------------------------------------------------ materials
@@ -563,6 +577,11 @@ class Simulation:
         rg = float(max(0.0, self.props[:, :, P_RGAP].max())) if self.props.size else 0.0
         return self.skin + rg
 
+    def _active_skin(self) -> float:
+        s2 = self.skin * 0.1 if self.active_skin is None else float(self.active_skin)
+        # Below 1e-4 of the skin the float32 offsets (1e-7 of it) would eat the margin.
+        return math.inf if s2 >= self.skin else max(s2, 1e-4 * self.skin)
+
     def _build(self) -> None:
         if self.skin is None:
             self.skin = 0.2 * float(self.balls.radius.mean()) if self.n_balls else 1e-4
@@ -647,7 +666,9 @@ class Simulation:
         The cycle, for each step n (physics.md 4.1)::
 
             if the Verlet criterion fired: rebuild candidate lists, merge contact history
-            for every candidate pair (parallel):  geometry at x^n, increments from
+            if a cycle loop starts or a ball moved 0.45 active_skin since: list the active
+                candidates (in contact, bonded, or within active_skin of reach)
+            for every active candidate pair (parallel):  geometry at x^n, increments from
                 v^{n-1/2}, linear law (+ parallel bond) -> pair force
             for every ball (parallel): gather pair forces in fixed order, wall contacts,
                 gravity, local damping, v^{n+1/2} = v^{n-1/2} + dt a, x^{n+1} = x^n + dt v^{n+1/2}
@@ -684,8 +705,10 @@ class Simulation:
             while self.step < stop:
                 if self._needs_build:
                     self._build()
-                done, status = run_cycles(self.balls, self.pairs, self.wall_contacts, self.walls,
-                                          self.props, self.gravity, self.dt, self.skin,
+                self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj))
+                done, status = run_cycles(self.balls, self.pairs, self._active,
+                                          self.wall_contacts, self.walls, self.props,
+                                          self.gravity, self.dt, self.skin, self._active_skin(),
                                           1 if first else stop - self.step, self._chunk,
                                           self._wall_disp)
                 self.step += done

@@ -51,7 +51,7 @@ def save_checkpoint(sim, path) -> None:
     meta = {
         "magic": MAGIC, "format_version": FORMAT_VERSION, "agridem_version": __version__,
         "step": sim.step, "time": sim.time, "dt": sim.dt, "fixed_dt": sim.fixed_dt,
-        "skin": sim.skin, "safety_factor": sim.safety_factor, "dt_interval": sim.dt_interval,
+        "skin": sim.skin, "active_skin": sim.active_skin, "safety_factor": sim.safety_factor, "dt_interval": sim.dt_interval,
         "convention": sim.convention, "density_scale": sim.density_scale, "seed": sim.seed,
         "gravity": sim.gravity.tolist(), "domain": sim.domain, "uses_bonds": sim.uses_bonds,
         "needs_build": sim._needs_build, "wall_disp": float(sim._wall_disp[0]),
@@ -108,6 +108,7 @@ def load_checkpoint(path):
             raise ConfigError(f"checkpoint format {meta['format_version']} is newer than this "
                               f"agridem supports ({FORMAT_VERSION}); upgrade agridem")
         sim = Simulation(gravity=meta["gravity"], dt=meta["fixed_dt"], skin=meta["skin"],
+                         active_skin=meta.get("active_skin"),
                          safety_factor=meta["safety_factor"], dt_interval=meta["dt_interval"],
                          convention=meta["convention"], density_scale=meta["density_scale"],
                          seed=meta["seed"], domain=meta["domain"])
