@@ -132,6 +132,9 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
         xi = b_pos[i, 0]
         yi = b_pos[i, 1]
         zi = b_pos[i, 2]
+        a_offset[i, 0] = xi - b_pos_build[i, 0]
+        a_offset[i, 1] = yi - b_pos_build[i, 1]
+        a_offset[i, 2] = zi - b_pos_build[i, 2]
         ri = b_radius[i]
         mi = b_material[i]
         base = c_row_ptr[i]
@@ -152,9 +155,6 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
             a_k[base + cnt] = kk
             cnt += 1 if keep else 0
         a_count[i] = cnt
-        a_offset[i, 0] = xi - b_pos_build[i, 0]
-        a_offset[i, 1] = yi - b_pos_build[i, 1]
-        a_offset[i, 2] = zi - b_pos_build[i, 2]
 
 
 @njit(cache=True, fastmath=FAST)
