@@ -1,4 +1,5 @@
-"""Neighbour builds carry contact history in place; the physics must not notice it."""
+"""Neighbour builds carry contact history in place, and the pair pass skips far candidates
+(the second level of the Verlet list); the physics must not notice either."""
 import math
 
 import numpy as np
@@ -7,9 +8,9 @@ import pytest
 from agridem.bench import build_b1
 from agridem.engine import neighbor
 from agridem.engine.materials import Material
+from agridem.engine.neighbor import _remap_in_place
 from agridem.engine.simulation import Simulation
 from agridem.errors import ConfigError
-from agridem.engine.neighbor import _remap_in_place
 from tests.test_ordering import _shuffled_bed
 
 
@@ -179,7 +180,7 @@ def test_a_pair_left_out_is_listed_again_before_it_touches(monkeypatch):
         sim.add_material(Material("g", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
         sim.add_balls(np.array([[0.0, 0.0, 0.0], [2.8e-3, 0.0, 0.0]]), 1e-3, "g",
                       velocity=np.array([[0.2, 0.0, 0.0], [-0.2, 0.0, 0.0]]))
-        sim.run(1999)  # one cycle loop: the health check comes at step 2000
+        sim.run(1999)  # the first step, then one cycle loop (the health check is at 2000)
         return sim
 
     hit = collide()
