@@ -144,19 +144,23 @@ def _bed(kind):
     return _shuffled_bed(kind == "bonded")
 
 
-@pytest.mark.parametrize("kind, active_skin", [("loose", None), ("loose", 2e-7),
-                                               ("bonded", None), ("b1", None)])
-def test_the_active_list_changes_no_bit(kind, active_skin, monkeypatch):
+@pytest.mark.parametrize("kind, active_skin, period", [
+    ("loose", None, None), ("loose", 2e-7, None), ("loose", None, 3), ("loose", None, 9),
+    ("bonded", None, None), ("b1", None, None)])
+def test_the_active_list_changes_no_bit(kind, active_skin, period, monkeypatch):
     """Leaving far candidates out of the pair pass (the second level of the Verlet list)
-    gives the run that tests every candidate, bit for bit; 2e-7 m refilters often."""
+    gives the run that tests every candidate, bit for bit; 2e-7 m refilters often, and a
+    callback every 3 steps makes cycle loops too short to list (every 9: just long enough)."""
     def run(sim):
         sim.active_skin = active_skin
+        if period:
+            sim.every(period, lambda s: None)
         for _ in range(3):
             sim.run(700)
 
     filtered = _bed(kind)
     run(filtered)
-    if kind != "bonded":  # the lattice's candidates are all bonded, so all stay active
+    if kind != "bonded" and period != 3:  # bonded: all candidates are bonded, all stay
         listed = np.zeros(len(filtered.pairs.pj), bool)
         a = filtered._active
         for i in range(filtered.n_balls):

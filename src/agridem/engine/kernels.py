@@ -58,6 +58,10 @@ from agridem.engine.pbond import BONDED, bond_law, bond_props
 # the thread count, so results stay bitwise reproducible.
 FAST = {"contract", "arcp"}
 SERIAL_BELOW = 500  # balls; smaller models run the cycle on one thread
+# Cycle loops shorter than this keep every candidate: the filter costs about a quarter
+# of a cycle and saves about a tenth of one (B1's settled bed), so a loop of a few
+# steps (a callback every step) would pay more than it saves.
+ACTIVE_MIN_STEPS = 8
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 
 
@@ -127,6 +131,7 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
     a_k = A.k
     a_offset = A.offset
     has_bonds = c_bstate.shape[0] == c_pj.shape[0] and c_pj.shape[0] > 0
+    keep_all = math.isinf(active_skin)
     for ii in range(r0, r1):
         i = np.uint32(ii)
         xi = b_pos[i, 0]
@@ -141,7 +146,7 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
         cnt = 0
         for kk in range(base, c_row_ptr[i + 1]):
             k = np.uint64(kk)
-            keep = c_cflag[k] != 0 or (has_bonds and c_bstate[k] == BONDED)
+            keep = keep_all or c_cflag[k] != 0 or (has_bonds and c_bstate[k] == BONDED)
             if not keep:
                 j = np.uint32(c_pj[k])
                 reach = ri + b_radius[j] + props[mi, b_material[j], P_RGAP]
@@ -946,7 +951,8 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     done between calls can leave them stale, and again whenever some ball has
     moved ``0.45 active_skin`` since: a pair left out is then still more than
     ``0.1 active_skin`` out of reach, far more than the round-off of the test.
-    ``active_skin = inf`` keeps every candidate.
+    ``active_skin = inf``, or a loop of fewer than ``ACTIVE_MIN_STEPS`` steps, keeps
+    every candidate.
 
     Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
     2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
@@ -958,6 +964,8 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     # serial kernels whenever numba has one thread was measured: faster for a
     # falling 2,500-ball bed, 6 % slower on the settled 10,000-ball B1 bed.)
     serial = B.pos.shape[0] < SERIAL_BELOW
+    if nsteps < ACTIVE_MIN_STEPS:
+        active_skin = math.inf
     refilter2 = (0.45 * active_skin) ** 2
     for s in range(nsteps):
         if s == 0:

@@ -176,7 +176,9 @@ class Simulation:
         ``0.45 active_skin``, the candidates more than ``active_skin`` out of reach
         (and not in contact, not bonded) are left out of the pair pass; it would
         only have tested their distance. Results do not depend on it (bitwise);
-        the speed does. ``inf`` (or anything >= ``skin``) keeps every candidate.
+        the speed does. ``inf`` (or anything >= ``skin``) keeps every candidate, and so
+        do cycle loops shorter than 8 steps (a callback every step, say), where listing
+        would cost more than it saves.
     convention : stiffness inheritance, ``"harmonic"`` (the paper's Table 7) or
         ``"pfc-series"`` (PFC per-ball surface properties).
     density_scale : global inertial mass factor (quasi-static work only, 4.4).
