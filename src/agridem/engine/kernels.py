@@ -967,8 +967,9 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     if nsteps < ACTIVE_MIN_STEPS:
         active_skin = math.inf
     refilter2 = (0.45 * active_skin) ** 2
+    stale = True
     for s in range(nsteps):
-        if s == 0:
+        if stale:
             if serial:
                 filter_active_serial(B, C, A, props, active_skin)
             else:
@@ -997,11 +998,7 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
         dmax = math.sqrt(dmax2)
         if 2.0 * dmax > skin or dmax + wall_disp[0] > skin:
             return s + 1, 1
-        if amax2 > refilter2 and s + 1 < nsteps:
-            if serial:
-                filter_active_serial(B, C, A, props, active_skin)
-            else:
-                filter_active(B, C, A, props, active_skin)
+        stale = amax2 > refilter2
     return nsteps, 0
 
 

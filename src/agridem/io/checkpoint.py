@@ -51,7 +51,8 @@ def save_checkpoint(sim, path) -> None:
     meta = {
         "magic": MAGIC, "format_version": FORMAT_VERSION, "agridem_version": __version__,
         "step": sim.step, "time": sim.time, "dt": sim.dt, "fixed_dt": sim.fixed_dt,
-        "skin": sim.skin, "active_skin": sim.active_skin, "safety_factor": sim.safety_factor, "dt_interval": sim.dt_interval,
+        "skin": sim.skin, "active_skin": sim.active_skin, "safety_factor": sim.safety_factor,
+        "dt_interval": sim.dt_interval,
         "convention": sim.convention, "density_scale": sim.density_scale, "seed": sim.seed,
         "gravity": sim.gravity.tolist(), "domain": sim.domain, "uses_bonds": sim.uses_bonds,
         "needs_build": sim._needs_build, "wall_disp": float(sim._wall_disp[0]),
