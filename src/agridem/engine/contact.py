@@ -13,6 +13,10 @@ works on scalars and the loops load and store them):
 the previous step, ``cflag[k]`` bit flags. The law returns each step's slip and
 dashpot dissipation; the loops accumulate them (per ball for ball-ball contacts,
 per contact for wall contacts).
+
+:func:`law_core` is the law without a branch (every case computed, the right one
+picked by arithmetic), so that the pair pass runs it over a block of contacts in
+vector instructions; :func:`linear_law` wraps it for one contact (the walls).
 """
 from __future__ import annotations
 
@@ -50,6 +54,16 @@ F_NORMAL = 4  # nold holds the previous step's normal (contact active or bonded)
 
 
 @njit(cache=True, inline="always")
+def pick(cond, a, b):
+    """``a`` if ``cond`` else ``b``, for finite ``a`` and ``b``, as arithmetic: exact
+    (``a * 1 + b * 0``), and without the branch that ``a if cond else b`` can
+    become when ``a`` is expensive (LLVM sinks the work into the branch, and a
+    loop with a branch is not vectorized)."""
+    w = 1.0 if cond else 0.0
+    return a * w + b * (1.0 - w)
+
+
+@njit(cache=True, inline="always")
 def rotate_into_plane(vx, vy, vz, nox, noy, noz, nx, ny, nz, twist):
     """Carry a stored contact-plane vector from the old plane into the new one.
 
@@ -69,17 +83,13 @@ def rotate_into_plane(vx, vy, vz, nox, noy, noz, nx, ny, nz, twist):
     ay = noz * nx - nox * nz
     az = nox * ny - noy * nx
     c = nox * nx + noy * ny + noz * nz
-    if c > -0.999999:
-        # v' = c v + a x v + (a . v) a / (1 + c)
-        f = (ax * vx + ay * vy + az * vz) / (1.0 + c)
-        rx = c * vx + (ay * vz - az * vy) + f * ax
-        ry = c * vy + (az * vx - ax * vz) + f * ay
-        rz = c * vz + (ax * vy - ay * vx) + f * az
-    else:
-        # A normal reversed within one step has no defined minimal rotation.
-        rx = vx
-        ry = vy
-        rz = vz
+    # v' = c v + a x v + (a . v) a / (1 + c); a normal reversed within one step has
+    # no defined minimal rotation, and keeps v (picked, not branched: law_core).
+    f = (ax * vx + ay * vy + az * vz) / max(1.0 + c, 1e-6)
+    tilt = c > -0.999999
+    rx = pick(tilt, c * vx + (ay * vz - az * vy) + f * ax, vx)
+    ry = pick(tilt, c * vy + (az * vx - ax * vz) + f * ay, vy)
+    rz = pick(tilt, c * vz + (ax * vy - ay * vx) + f * az, vz)
     # Cayley rotation about n: v' = v + 2/(1+h^2) (h n x v + h^2 n x (n x v)), h = twist/2.
     h = 0.5 * twist
     px = ny * rz - nz * ry
@@ -129,55 +139,72 @@ def linear_law(lp, flag, fsx, fsy, fsz, fn_old, nox, noy, noz, gap, nx, ny, nz, 
     """
     kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode = lp
     if gap > rgap:
-        if flag & F_ACTIVE:
-            # Reset on deactivation (A-17): the next touch starts with no shear.
-            fsx = 0.0
-            fsy = 0.0
-            fsz = 0.0
-            fn_old = 0.0
-        return (flag & ~(F_ACTIVE | F_SLIP), fsx, fsy, fsz, fn_old, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return law_open(flag, fsx, fsy, fsz, fn_old)
+    slip, fsx, fsy, fsz, fn, e_slip, e_dash, fx, fy, fz = law_core(
+        kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode, (flag & F_ACTIVE) != 0,
+        (flag & F_NORMAL) != 0, fsx, fsy, fsz, fn_old, nox, noy, noz, gap, nx, ny, nz, ddx, ddy,
+        ddz, twist, inv_mass_sum, dt, bonded)
+    return law_flag(flag, slip), fsx, fsy, fsz, fn, e_slip, e_dash, fx, fy, fz
+
+
+@njit(cache=True, inline="always")
+def law_flag(flag, slip):
+    """The flags of a contact that :func:`law_core` found within the reference gap."""
+    return (flag & ~F_SLIP) | F_ACTIVE | (F_SLIP * np.uint8(slip))
+
+
+@njit(cache=True, inline="always")
+def law_open(flag, fsx, fsy, fsz, fn_old):
+    """:func:`linear_law` beyond the reference gap: the contact carries nothing, and
+    a contact that was active is reset (A-17: the next touch starts with no shear).
+    Returns what :func:`linear_law` returns."""
+    if flag & F_ACTIVE:
+        fsx = 0.0
+        fsy = 0.0
+        fsz = 0.0
+        fn_old = 0.0
+    return (flag & ~(F_ACTIVE | F_SLIP), fsx, fsy, fsz, fn_old, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def law_core(kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode, was_active, has_normal, fsx, fsy,
+             fsz, fn_old, nox, noy, noz, gap, nx, ny, nz, ddx, ddy, ddz, twist, inv_mass_sum, dt,
+             bonded):
+    """:func:`linear_law` for a contact within the reference gap, without a branch.
+
+    Every case is computed and the right one selected (``a if c else b``), so a
+    loop over contacts that calls this compiles to vector instructions (the pair
+    pass, :func:`agridem.engine.kernels._pair_rows`), and no mispredicted branch
+    throws work away: whether a contact slides or has just touched is
+    unpredictable. ``has_normal``: ``no`` holds the previous step's normal.
+    Returns ``(slip, fsx, fsy, fsz, fn, slip_energy, dashpot_energy, fx, fy, fz)``.
+    """
     ddn = ddx * nx + ddy * ny + ddz * nz
     dsx = ddx - ddn * nx
     dsy = ddy - ddn * ny
     dsz = ddz - ddn * nz
     delta = rgap - gap
-    was_active = (flag & F_ACTIVE) != 0
-    c = 1.0
-    if not was_active and ddn != 0.0:
-        # Activation correction: count only the part of the step after first touch.
-        c = -delta / ddn
-        if c < 0.0:
-            c = 1.0
-        if c > 1.0:
-            c = 1.0
-    if lin_mode == 0.0:
-        fnew = kn * delta
-    else:
-        fnew = fn_old - kn * c * ddn
-    if fnew < 0.0:
-        fnew = 0.0
-    fx = fsx
-    fy = fsy
-    fz = fsz
-    if was_active and (flag & F_NORMAL):
-        fx, fy, fz = rotate_into_plane(fx, fy, fz, nox, noy, noz, nx, ny, nz, twist)
-    fx -= ks * c * dsx
-    fy -= ks * c * dsy
-    fz -= ks * c * dsz
-    # Coulomb limit and slip work without branches: whether a contact slides is
-    # unpredictable, and a mispredicted branch here (resolved only at the end of
-    # the law) cost more than the law itself (B1: 2.14 -> 1.84 ms per step).
+    # Activation correction: count only the part of the step after first touch.
+    ca = -delta / pick(ddn == 0.0, 1.0, ddn)
+    c = pick(was_active | (ddn == 0.0) | (ca < 0.0) | (ca > 1.0), 1.0, ca)
+    fnew = max(pick(lin_mode == 0.0, kn * delta, fn_old - kn * c * ddn), 0.0)
+    rx, ry, rz = rotate_into_plane(fsx, fsy, fsz, nox, noy, noz, nx, ny, nz, twist)
+    carry = was_active & has_normal
+    fx = pick(carry, rx, fsx) - ks * c * dsx
+    fy = pick(carry, ry, fsy) - ks * c * dsy
+    fz = pick(carry, rz, fsz) - ks * c * dsz
+    # Coulomb limit and slip work: a mispredicted branch here (resolved only at the
+    # end of the law) cost more than the law itself (B1: 2.14 -> 1.84 ms per step).
     fmax = mu * fnew
     mag2 = fx * fx + fy * fy + fz * fz
     slip = mag2 > fmax * fmax
-    sl = 1.0 if slip else 0.0
     # Exactly fmax / |T| when sliding and exactly 1 when sticking.
-    f = fmax / math.sqrt(max(mag2, 1e-300)) * sl + (1.0 - sl)
+    f = pick(slip, fmax / math.sqrt(max(mag2, 1e-300)), 1.0)
     # Friction work on the slip part of the increment (physics.md 1.9): with the
     # trial force T = F_old - ks c ds, the slip displacement is u = (f - 1) T / ks
     # and w = (F_new + F_old) . u / 2 = (f - 1) ((1 + f) |T|^2 / ks + c ds . T) / 2;
     # f = 1 (sticking) gives exactly 0.
-    iks = 1.0 / ks if ks > 0.0 else 0.0
+    iks = pick(ks > 0.0, 1.0 / max(ks, 1e-300), 0.0)
     w = 0.5 * (f - 1.0) * ((1.0 + f) * mag2 * iks + c * (dsx * fx + dsy * fy + dsz * fz))
     e_slip = max(-w, 0.0)
     fx *= f
@@ -186,23 +213,18 @@ def linear_law(lp, flag, fsx, fsy, fsz, fn_old, nox, noy, noz, gap, nx, ny, nz, 
     tx = fnew * nx + fx
     ty = fnew * ny + fy
     tz = fnew * nz + fz
-    e_dash = 0.0
-    if beta_n > 0.0 or beta_s > 0.0:
-        mass_c = 1.0 / inv_mass_sum
-        fdn = 0.0
-        if beta_n > 0.0:
-            fdn = -2.0 * beta_n * math.sqrt(mass_c * kn) * ddn / dt
-            if (mode == 1.0 or mode == 3.0) and not bonded and fnew + fdn < 0.0:
-                fdn = -fnew
-        cs = 0.0
-        if beta_s > 0.0 and not ((mode == 2.0 or mode == 3.0) and slip):
-            cs = 2.0 * beta_s * math.sqrt(mass_c * ks) / dt
-        fdx = -cs * dsx
-        fdy = -cs * dsy
-        fdz = -cs * dsz
-        e_dash = -(fdn * ddn + fdx * dsx + fdy * dsy + fdz * dsz)
-        tx += fdn * nx + fdx
-        ty += fdn * ny + fdy
-        tz += fdn * nz + fdz
-    flag = (flag & ~F_SLIP) | F_ACTIVE | (F_SLIP * np.uint8(slip))
-    return flag, fx, fy, fz, fnew, e_slip, e_dash, tx, ty, tz
+    # Dashpots (picked out, to the bit, when both ratios are 0).
+    mass_c = 1.0 / inv_mass_sum
+    fdn = pick(beta_n > 0.0, -2.0 * beta_n * math.sqrt(mass_c * kn) * ddn / dt, 0.0)
+    fdn = pick(((mode == 1.0) | (mode == 3.0)) & (not bonded) & (fnew + fdn < 0.0), -fnew, fdn)
+    cs = pick((beta_s <= 0.0) | (((mode == 2.0) | (mode == 3.0)) & slip), 0.0,
+              2.0 * beta_s * math.sqrt(mass_c * ks) / dt)
+    fdx = -cs * dsx
+    fdy = -cs * dsy
+    fdz = -cs * dsz
+    dash = (beta_n > 0.0) | (beta_s > 0.0)
+    e_dash = pick(dash, -(fdn * ddn + fdx * dsx + fdy * dsy + fdz * dsz), 0.0)
+    tx = pick(dash, tx + (fdn * nx + fdx), tx)
+    ty = pick(dash, ty + (fdn * ny + fdy), ty)
+    tz = pick(dash, tz + (fdn * nz + fdz), tz)
+    return slip, fx, fy, fz, fnew, e_slip, e_dash, tx, ty, tz

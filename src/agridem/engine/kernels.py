@@ -4,9 +4,11 @@ A cycle is three passes over flat arrays:
 
 1. :func:`pair_forces` - every ball's row of active candidate pairs (``i < j``;
    :func:`filter_active` leaves out those that cannot touch before the next
-   filter), in parallel: geometry, relative motion, contact laws; the pair's load
-   (force, n x force, arms) is stored once, as one record, and end1's share is
-   summed, after gravity, into ball ``i``.
+   filter), in parallel, in blocks of ``PAIR_BLOCK`` contacts: list the contacts,
+   then geometry, relative motion and the linear law for the whole block in vector
+   instructions, then the bonds and the stores; the pair's load (force, n x force,
+   arms) is stored once, as one record, and end1's share is summed, after gravity,
+   into ball ``i``.
 2. :func:`advance_balls` - every ball, in parallel: gather the pairs where it is
    end2 in a fixed order, resolve and compute its wall contacts, apply local
    damping, kick and drift. Each wall contact belongs to one ball, so nothing
@@ -32,6 +34,16 @@ sign of a velocity: such a branch is mispredicted about every other time, and
 a branch resolved at the end of the contact law throws away the work after it;
 arithmetic on a 0/1 factor costs less (B1 on one thread: 2.14 -> 1.84 ms per
 step). Branches on settings (the model, the dashpot mode) are predicted well.
+One contact's law is a chain of dependent square roots and divisions that the
+processor cannot overlap with the next contact's inside one long loop body; run
+over a block of contacts held in flat scratch columns, with every choice made by
+arithmetic (:func:`agridem.engine.contact.pick`), the law compiles to 4-wide
+vector instructions (settled B1 bed, pair pass on one thread: 1.44 -> 1.31 ms).
+The block is small (32 contacts): 64 or 256 put the scratch columns at 512 B or
+2 KiB strides, where their loads and stores collide in the L1 cache (1.39 and
+3.2 ms). Python's error model puts a check before every division; numpy's, used
+in the hot loops, lets a division by zero give inf/nan, which the non-finite
+check at the end of the step reports.
 """
 from __future__ import annotations
 
@@ -44,9 +56,18 @@ from agridem.engine.contact import (
     F_ACTIVE,
     F_NORMAL,
     MODEL_PBOND,
+    P_BETA_N,
+    P_BETA_S,
+    P_DP_MODE,
     P_KN,
+    P_KS,
+    P_LIN_MODE,
+    P_MU,
     P_MODEL,
     P_RGAP,
+    law_core,
+    law_flag,
+    law_open,
     law_props,
     linear_law,
 )
@@ -63,6 +84,7 @@ SERIAL_BELOW = 500  # balls; smaller models run the cycle on one thread
 # steps (a callback every step) would pay more than it saves.
 ACTIVE_MIN_STEPS = 8
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
+PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
 
 
 @njit(cache=True, parallel=True)
@@ -162,8 +184,97 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
         a_count[i] = cnt
 
 
-@njit(cache=True, fastmath=FAST)
+# The pair pass's block of contacts, flat: quantity q of contact s is at q + s (the
+# quantities are multiples of PAIR_BLOCK), so the law's sweep reads and writes
+# contiguous values, and its loads and stores are at fixed distances apart (which
+# lets LLVM prove that they do not overlap, and vectorize). Inputs: the pair's
+# properties, its state, and the two balls' relative position, radii and motion ...
+(_KN, _KS, _MU, _BETA_N, _BETA_S, _DP_MODE, _RGAP, _LIN_MODE, _WAS_ACTIVE, _HAS_NORMAL, _FSX,
+ _FSY, _FSZ, _FN0, _NOX, _NOY, _NOZ, _DX, _DY, _DZ, _R1, _R2, _V1X, _V1Y, _V1Z, _W1X, _W1Y,
+ _W1Z, _V2X, _V2Y, _V2Z, _W2X, _W2Y, _W2Z, _IMS, _BONDED) = range(0, 36 * PAIR_BLOCK, PAIR_BLOCK)
+_LAW_IN = 36 * PAIR_BLOCK
+# ... and the results: the law's, and the geometry the stores and the bonds need.
+(_SLIP, _OFSX, _OFSY, _OFSZ, _OFN, _ESLIP, _EDASH, _OTX, _OTY, _OTZ, _ONX, _ONY, _ONZ, _OGAP,
+ _OAI, _OAJ, _ODDX, _ODDY, _ODDZ, _OTWIST) = range(0, 20 * PAIR_BLOCK, PAIR_BLOCK)
+_LAW_OUT = 20 * PAIR_BLOCK
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def _law_sweep(S, O, nb, dt):
+    """Geometry, relative motion and :func:`law_core` for the ``nb`` contacts of a
+    block (``S`` in, ``O`` out). Branch-free, so it compiles to vector instructions:
+    four contacts' square roots and divisions at once, where a scalar loop waits for
+    each in turn."""
+    for s in range(nb):
+        dx = S[_DX + s]
+        dy = S[_DY + s]
+        dz = S[_DZ + s]
+        ri = S[_R1 + s]
+        rj = S[_R2 + s]
+        wi0 = S[_W1X + s]
+        wi1 = S[_W1Y + s]
+        wi2 = S[_W1Z + s]
+        wj0 = S[_W2X + s]
+        wj1 = S[_W2Y + s]
+        wj2 = S[_W2Z + s]
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        gap = dist - ri - rj
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        ai = ri + 0.5 * gap
+        aj = rj + 0.5 * gap
+        # Contact-point velocities: u = v + w x r, r = +ai n (end1), -aj n (end2).
+        u1x = S[_V1X + s] + ai * (wi1 * nz - wi2 * ny)
+        u1y = S[_V1Y + s] + ai * (wi2 * nx - wi0 * nz)
+        u1z = S[_V1Z + s] + ai * (wi0 * ny - wi1 * nx)
+        u2x = S[_V2X + s] - aj * (wj1 * nz - wj2 * ny)
+        u2y = S[_V2Y + s] - aj * (wj2 * nx - wj0 * nz)
+        u2z = S[_V2Z + s] - aj * (wj0 * ny - wj1 * nx)
+        ddx = (u2x - u1x) * dt
+        ddy = (u2y - u1y) * dt
+        ddz = (u2z - u1z) * dt
+        twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+        slip, fx, fy, fz, fn, e_slip, e_dash, tx, ty, tz = law_core(
+            S[_KN + s], S[_KS + s], S[_MU + s], S[_BETA_N + s], S[_BETA_S + s],
+            S[_DP_MODE + s], S[_RGAP + s], S[_LIN_MODE + s], S[_WAS_ACTIVE + s] != 0.0,
+            S[_HAS_NORMAL + s] != 0.0, S[_FSX + s], S[_FSY + s], S[_FSZ + s], S[_FN0 + s],
+            S[_NOX + s], S[_NOY + s], S[_NOZ + s], gap, nx, ny, nz, ddx, ddy, ddz, twist,
+            S[_IMS + s], dt, S[_BONDED + s] != 0.0)
+        O[_SLIP + s] = 1.0 if slip else 0.0
+        O[_OFSX + s] = fx
+        O[_OFSY + s] = fy
+        O[_OFSZ + s] = fz
+        O[_OFN + s] = fn
+        O[_ESLIP + s] = e_slip
+        O[_EDASH + s] = e_dash
+        O[_OTX + s] = tx
+        O[_OTY + s] = ty
+        O[_OTZ + s] = tz
+        O[_ONX + s] = nx
+        O[_ONY + s] = ny
+        O[_ONZ + s] = nz
+        O[_OGAP + s] = gap
+        O[_OAI + s] = ai
+        O[_OAJ + s] = aj
+        O[_ODDX + s] = ddx
+        O[_ODDY + s] = ddy
+        O[_ODDZ + s] = ddz
+        O[_OTWIST + s] = twist
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
+    """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
+    a scalar sweep over the active candidates that lists the contacts (their state,
+    properties and the two balls' data into the block), the geometry and the law over
+    the block in vector instructions (:func:`_law_sweep`), and a scalar sweep that
+    stores the results and sums end1's share. The blocks keep the row order, so
+    every sum is taken in the order of an unblocked loop. Division by zero gives
+    inf/nan here (numpy's error model): the checks of Python's model before every
+    division cost more than the division, and non-finite positions stop the run.
+    """
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store.
     b_pos = B.pos
@@ -197,37 +308,56 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
     g0 = gravity[0]
     g1 = gravity[1]
     g2 = gravity[2]
-    for ii in range(r0, r1):
-        # Unsigned indices: numba then skips its negative-index wraparound code.
-        i = np.uint32(ii)
-        # End1's share of its pairs (force -F, torque -a1 n x F), after gravity: the
-        # same order of additions as a gather would use.
-        mass_i = b_mass[i]
-        f1x = mass_i * g0
-        f1y = mass_i * g1
-        f1z = mass_i * g2
-        t1x = 0.0
-        t1y = 0.0
-        t1z = 0.0
-        es = 0.0
-        ed = 0.0
-        # Ball i's own data, loaded once: the stores of the pair loop would
-        # otherwise make numba load them again for every pair.
-        xi = b_pos[i, 0]
-        yi = b_pos[i, 1]
-        zi = b_pos[i, 2]
-        ri = b_radius[i]
-        mi = b_material[i]
-        imi = b_inv_mass[i]
-        vi0 = b_vel[i, 0]
-        vi1 = b_vel[i, 1]
-        vi2 = b_vel[i, 2]
-        wi0 = b_spin[i, 0]
-        wi1 = b_spin[i, 1]
-        wi2 = b_spin[i, 2]
-        base = c_row_ptr[i]
-        for q in range(base, base + a_count[i]):
+    S = np.empty(_LAW_IN)
+    O = np.empty(_LAW_OUT)
+    SK = np.empty(PAIR_BLOCK, np.int64)  # pair index
+    SI = np.empty(PAIR_BLOCK, np.int64)  # row (end1)
+    # Per-row slip and dashpot energies, summed in the row's order.
+    e_row = np.zeros((2, r1 - r0))
+    ii = r0
+    q = 0
+    q1 = 0
+    xi = yi = zi = ri = imi = vi0 = vi1 = vi2 = wi0 = wi1 = wi2 = 0.0
+    mi = 0
+    in_row = False
+    while ii < r1:
+        # Sweep 1, row after row until the block is full: every active candidate is
+        # written to the next column, which is kept only for a contact (no branch on
+        # whether it is one).
+        nb = 0
+        while ii < r1 and nb < PAIR_BLOCK:
+            if not in_row:
+                # Entering row ii: end1's share starts from gravity (the order of
+                # additions a gather would use), and ball i's own data is loaded once.
+                i = np.uint32(ii)
+                mass_i = b_mass[i]
+                b_force[i, 0] = mass_i * g0
+                b_force[i, 1] = mass_i * g1
+                b_force[i, 2] = mass_i * g2
+                b_torque[i, 0] = 0.0
+                b_torque[i, 1] = 0.0
+                b_torque[i, 2] = 0.0
+                xi = b_pos[i, 0]
+                yi = b_pos[i, 1]
+                zi = b_pos[i, 2]
+                ri = b_radius[i]
+                mi = b_material[i]
+                imi = b_inv_mass[i]
+                vi0 = b_vel[i, 0]
+                vi1 = b_vel[i, 1]
+                vi2 = b_vel[i, 2]
+                wi0 = b_spin[i, 0]
+                wi1 = b_spin[i, 1]
+                wi2 = b_spin[i, 2]
+                q = c_row_ptr[i]
+                q1 = q + a_count[i]
+                in_row = True
+            if q == q1:
+                ii += 1
+                in_row = False
+                continue
             k = np.uint64(a_k[q])
+            q += 1
             j = np.uint32(c_pj[k])
             dx = b_pos[j, 0] - xi
             dy = b_pos[j, 1] - yi
@@ -237,74 +367,118 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             reach = ri + rj + props[mi, mj, P_RGAP]
             d2 = dx * dx + dy * dy + dz * dz
             bonded = has_bonds and c_bstate[k] == BONDED
-            if ((reach < 0.0 or d2 > reach * reach) and not bonded) or d2 == 0.0:
+            flag = c_cflag[k]
+            touch = (((reach >= 0.0) & (d2 <= reach * reach)) | bonded) & (d2 != 0.0)
+            S[_KN + nb] = props[mi, mj, P_KN]
+            S[_KS + nb] = props[mi, mj, P_KS]
+            S[_MU + nb] = props[mi, mj, P_MU]
+            S[_BETA_N + nb] = props[mi, mj, P_BETA_N]
+            S[_BETA_S + nb] = props[mi, mj, P_BETA_S]
+            S[_DP_MODE + nb] = props[mi, mj, P_DP_MODE]
+            S[_RGAP + nb] = props[mi, mj, P_RGAP]
+            S[_LIN_MODE + nb] = props[mi, mj, P_LIN_MODE]
+            S[_WAS_ACTIVE + nb] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
+            S[_HAS_NORMAL + nb] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
+            S[_FSX + nb] = c_fs[k, 0]
+            S[_FSY + nb] = c_fs[k, 1]
+            S[_FSZ + nb] = c_fs[k, 2]
+            S[_FN0 + nb] = c_fn[k]
+            S[_NOX + nb] = c_nold[k, 0]
+            S[_NOY + nb] = c_nold[k, 1]
+            S[_NOZ + nb] = c_nold[k, 2]
+            S[_DX + nb] = dx
+            S[_DY + nb] = dy
+            S[_DZ + nb] = dz
+            S[_R1 + nb] = ri
+            S[_R2 + nb] = rj
+            S[_V1X + nb] = vi0
+            S[_V1Y + nb] = vi1
+            S[_V1Z + nb] = vi2
+            S[_W1X + nb] = wi0
+            S[_W1Y + nb] = wi1
+            S[_W1Z + nb] = wi2
+            S[_V2X + nb] = b_vel[j, 0]
+            S[_V2Y + nb] = b_vel[j, 1]
+            S[_V2Z + nb] = b_vel[j, 2]
+            S[_W2X + nb] = b_spin[j, 0]
+            S[_W2Y + nb] = b_spin[j, 1]
+            S[_W2Z + nb] = b_spin[j, 2]
+            S[_IMS + nb] = imi + b_inv_mass[j]
+            S[_BONDED + nb] = 1.0 if bonded else 0.0
+            SK[nb] = k
+            SI[nb] = ii
+            nb += 1 if touch else 0
+            if not touch and flag != 0:
                 # Beyond the reference gap an inactive contact carries nothing: its
-                # load record is zeroed once, when it opens (cflag then reads 0), so
-                # most inactive candidates cost a distance test and no stores.
-                if c_cflag[k] != 0:
-                    # Reset on opening (A-17): the next touch starts with no history.
-                    c_cflag[k] = 0
-                    c_fn[k] = 0.0
-                    for d in range(3):
-                        c_fs[k, d] = 0.0
-                    for d in range(8):
-                        c_load[k, d] = 0.0
-                continue
-            dist = math.sqrt(d2)
-            gap = dist - ri - rj
-            inv = 1.0 / dist
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            ai = ri + 0.5 * gap
-            aj = rj + 0.5 * gap
-            # Contact-point velocities: u = v + w x r, r = +ai n (end1), -aj n (end2).
-            wj0 = b_spin[j, 0]
-            wj1 = b_spin[j, 1]
-            wj2 = b_spin[j, 2]
-            u1x = vi0 + ai * (wi1 * nz - wi2 * ny)
-            u1y = vi1 + ai * (wi2 * nx - wi0 * nz)
-            u1z = vi2 + ai * (wi0 * ny - wi1 * nx)
-            u2x = b_vel[j, 0] - aj * (wj1 * nz - wj2 * ny)
-            u2y = b_vel[j, 1] - aj * (wj2 * nx - wj0 * nz)
-            u2z = b_vel[j, 2] - aj * (wj0 * ny - wj1 * nx)
-            ddx = (u2x - u1x) * dt
-            ddy = (u2y - u1y) * dt
-            ddz = (u2z - u1z) * dt
-            twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
-            # The wall loop stores the law's result the same way; a shared helper would take
-            # the arrays and cost reference counting per contact (module docstring).
-            flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(
-                law_props(props, mi, mj), c_cflag[k], c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k],
-                c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], gap, nx, ny, nz, ddx, ddy, ddz, twist,
-                imi + b_inv_mass[j], dt, bonded)
+                # load record is zeroed once, when it opens (reset on opening, A-17:
+                # the next touch starts with no history), so it costs no stores after.
+                c_cflag[k] = 0
+                c_fn[k] = 0.0
+                for d in range(3):
+                    c_fs[k, d] = 0.0
+                for d in range(8):
+                    c_load[k, d] = 0.0
+        # Sweep 2: geometry and the law, in vector instructions.
+        _law_sweep(S, O, nb, dt)
+        # Sweep 3: the stores, the bonds, end1's share.
+        for s in range(nb):
+            k = np.uint64(SK[s])
+            i = np.uint32(SI[s])
+            flag = c_cflag[k]
+            if O[_OGAP + s] <= S[_RGAP + s]:
+                flag = law_flag(flag, O[_SLIP + s] != 0.0)
+                sx = O[_OFSX + s]
+                sy = O[_OFSY + s]
+                sz = O[_OFSZ + s]
+                fn = O[_OFN + s]
+                e_slip = O[_ESLIP + s]
+                e_dash = O[_EDASH + s]
+                fx = O[_OTX + s]
+                fy = O[_OTY + s]
+                fz = O[_OTZ + s]
+            else:
+                # Within reach of the distance test, beyond the reference gap by
+                # round-off (or a bond stretched beyond it).
+                flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = law_open(
+                    flag, c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k])
+            nx = O[_ONX + s]
+            ny = O[_ONY + s]
+            nz = O[_ONZ + s]
+            ai = O[_OAI + s]
+            e_row[0, i - r0] += e_slip
+            e_row[1, i - r0] += e_dash
+            if S[_BONDED + s] != 0.0:
+                mi = b_material[i]
+                j = np.uint32(c_pj[k])
+                mj = b_material[j]
+                if props[mi, mj, P_MODEL] == MODEL_PBOND:
+                    (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
+                     bx, by, bz) = bond_law(
+                        bond_props(props, mi, mj), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1],
+                        c_fbs[k, 2], c_mbt[k], c_mbb[k, 0], c_mbb[k, 1], c_mbb[k, 2],
+                        (flag & F_NORMAL) != 0, S[_NOX + s], S[_NOY + s], S[_NOZ + s],
+                        S[_R1 + s], S[_R2 + s], nx, ny, nz, O[_ODDX + s], O[_ODDY + s],
+                        O[_ODDZ + s], (S[_W2X + s] - S[_W1X + s]) * dt,
+                        (S[_W2Y + s] - S[_W1Y + s]) * dt, (S[_W2Z + s] - S[_W1Z + s]) * dt,
+                        O[_OTWIST + s])
+                    c_bstate[k] = state
+                    c_fbn[k] = fbn
+                    c_fbs[k, 0] = bsx
+                    c_fbs[k, 1] = bsy
+                    c_fbs[k, 2] = bsz
+                    c_mbt[k] = mbt
+                    c_mbb[k, 0] = bbx
+                    c_mbb[k, 1] = bby
+                    c_mbb[k, 2] = bbz
+                    if released != 0.0:
+                        c_e_bond_break[k] += released
+                    fx += bx
+                    fy += by
+                    fz += bz
             c_fs[k, 0] = sx
             c_fs[k, 1] = sy
             c_fs[k, 2] = sz
             c_fn[k] = fn
-            es += e_slip
-            ed += e_dash
-            if bonded and props[mi, mj, P_MODEL] == MODEL_PBOND:
-                (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
-                 bx, by, bz) = bond_law(
-                    bond_props(props, mi, mj), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1], c_fbs[k, 2],
-                    c_mbt[k], c_mbb[k, 0], c_mbb[k, 1], c_mbb[k, 2], (flag & F_NORMAL) != 0,
-                    c_nold[k, 0], c_nold[k, 1], c_nold[k, 2], ri, rj, nx, ny, nz, ddx, ddy, ddz,
-                    (wj0 - wi0) * dt, (wj1 - wi1) * dt, (wj2 - wi2) * dt, twist)
-                c_bstate[k] = state
-                c_fbn[k] = fbn
-                c_fbs[k, 0] = bsx
-                c_fbs[k, 1] = bsy
-                c_fbs[k, 2] = bsz
-                c_mbt[k] = mbt
-                c_mbb[k, 0] = bbx
-                c_mbb[k, 1] = bby
-                c_mbb[k, 2] = bbz
-                if released != 0.0:
-                    c_e_bond_break[k] += released
-                fx += bx
-                fy += by
-                fz += bz
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
             cz = nx * fy - ny * fx
@@ -315,25 +489,20 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             c_load[k, 4] = cy
             c_load[k, 5] = cz
             c_load[k, 6] = ai
-            c_load[k, 7] = aj
-            f1x -= fx
-            f1y -= fy
-            f1z -= fz
-            t1x -= ai * cx
-            t1y -= ai * cy
-            t1z -= ai * cz
+            c_load[k, 7] = O[_OAJ + s]
+            b_force[i, 0] -= fx
+            b_force[i, 1] -= fy
+            b_force[i, 2] -= fz
+            b_torque[i, 0] -= ai * cx
+            b_torque[i, 1] -= ai * cy
+            b_torque[i, 2] -= ai * cz
             c_nold[k, 0] = nx
             c_nold[k, 1] = ny
             c_nold[k, 2] = nz
             c_cflag[k] = flag | F_NORMAL
-        b_force[i, 0] = f1x
-        b_force[i, 1] = f1y
-        b_force[i, 2] = f1z
-        b_torque[i, 0] = t1x
-        b_torque[i, 1] = t1y
-        b_torque[i, 2] = t1z
-        b_e_slip[i] += es
-        b_e_dash[i] += ed
+    for ii in range(r0, r1):
+        b_e_slip[ii] += e_row[0, ii - r0]
+        b_e_dash[ii] += e_row[1, ii - r0]
 
 
 @njit(cache=True)
@@ -503,7 +672,7 @@ def advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max):
         _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store.
