@@ -88,20 +88,22 @@ PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, A, props, gravity, dt):
+def pair_forces(B, C, A, props, gravity, dt, parts):
     """Forces of the active ball-ball candidate pairs (``A``, see :func:`filter_active`),
     row by row (ball ``i`` and its pairs ``i < j``).
 
     Each pair's load record ``C.load`` is stored once (for end2's gather and for
     the monitors); end1's share, with gravity, is summed on the way into
     ``B.force[i]`` and ``B.torque[i]``, so the per-ball pass reads only the pairs
-    where a ball is end2. The parallel loop only hands out chunks of balls: numba
-    does not write back through NamedTuple fields inside a prange body, so the
-    work lives in a plain function.
+    where a ball is end2. The parallel loop hands each thread one run of chunks of
+    balls, ``parts[p]:parts[p + 1]`` (:func:`balance_parts`). Numba does not write
+    back through NamedTuple fields inside a prange body, so the work lives in a
+    plain function.
     """
     n = B.pos.shape[0]
-    for c in prange((n + CHUNK - 1) // CHUNK):
-        _pair_rows(B, C, A, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
+    for p in prange(parts.shape[0] - 1):
+        for c in range(parts[p], parts[p + 1]):
+            _pair_rows(B, C, A, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 @njit(cache=True)
@@ -650,18 +652,19 @@ def _damped_kick(f, v, alpha, inv_m, dt, fixed):
 
 
 @njit(cache=True, parallel=True)
-def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max):
+def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, parts):
     """Gather the end2 pair forces, compute wall contacts, damp, kick and drift every
     ball (gravity and the end1 pair forces are in ``B.force`` from :func:`pair_forces`).
 
     ``chunk_max[c, 0]`` receives the largest squared displacement since the
     last build in chunk ``c``, ``chunk_max[c, 1]`` a non-finite flag,
     ``chunk_max[c, 2]`` the largest squared displacement since the last
-    :func:`filter_active`.
+    :func:`filter_active`. Each thread takes one run of chunks, ``parts[p]:parts[p +
+    1]`` (:func:`balance_parts`).
     """
-    n = B.pos.shape[0]
-    for c in prange((n + CHUNK - 1) // CHUNK):
-        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
+    for p in prange(parts.shape[0] - 1):
+        for c in range(parts[p], parts[p + 1]):
+            _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
 
 
 @njit(cache=True)
@@ -1112,8 +1115,50 @@ def advance_walls(WC, Wl, B, props, dt):
 
 
 @njit(cache=True)
+def balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts):
+    """Cut the chunks into runs of about equal work, one per thread, for each pass.
+
+    A thread of the static schedule takes one run, so a pass ends when the busiest
+    thread does: equal numbers of balls are not equal work (the bottom of a settled
+    bed has more contacts than its top and all the floor contacts: B1, 2 threads, a
+    60/40 split of the pair pass). The pair pass costs about one unit per active
+    candidate; the ball pass about one per ball, a third per end2 record and three
+    per wall candidate (measured on B1's settled bed). Results do not depend on
+    the cut: every chunk does the same work whichever thread runs it.
+    """
+    n = B.pos.shape[0]
+    wp = np.zeros(nchunks)
+    wb = np.zeros(nchunks)
+    for i in range(n):
+        c = i // CHUNK
+        wp[c] += A.count[i] + 0.1
+        wb[c] += (1.0 + (C.col_ptr[i + 1] - C.col_ptr[i]) / 3.0
+                  + 3.0 * (WC.row_ptr[i + 1] - WC.row_ptr[i]))
+    _cut(wp, pair_parts)
+    _cut(wb, ball_parts)
+
+
+@njit(cache=True)
+def _cut(work, parts):
+    """``parts[p]:parts[p + 1]``: contiguous runs of ``work`` with about equal sums."""
+    nparts = parts.shape[0] - 1
+    total = work.sum()
+    parts[0] = 0
+    p = 1
+    acc = 0.0
+    for c in range(work.shape[0]):
+        # Cut after chunk c when that brings the run nearer its share than before.
+        while p < nparts and acc + 0.5 * work[c] >= total * p / nparts:
+            parts[p] = c
+            p += 1
+        acc += work[c]
+    for q in range(p, nparts + 1):
+        parts[q] = work.shape[0]
+
+
+@njit(cache=True)
 def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, chunk_max,
-               wall_disp):
+               wall_disp, threads):
     """Run up to ``nsteps`` cycles; stop after a step that needs a neighbour rebuild.
 
     The active candidates (:func:`filter_active`) are listed on entry, so nothing
@@ -1125,7 +1170,9 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
 
     Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
     2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
-    since the last build between calls.
+    since the last build between calls. ``threads``: numba's thread count, one run
+    of chunks each (:func:`balance_parts`; passed in, because calling numba's
+    ``get_num_threads`` here would keep this function out of the cache).
     """
     nchunks = chunk_max.shape[0]
     # Thread dispatch costs more than the work for small models (and far more on
@@ -1136,6 +1183,9 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     if nsteps < ACTIVE_MIN_STEPS:
         active_skin = math.inf
     refilter2 = (0.45 * active_skin) ** 2
+    nparts = max(1, threads)
+    pair_parts = np.empty(nparts + 1, np.int64)
+    ball_parts = np.empty(nparts + 1, np.int64)
     stale = True
     for s in range(nsteps):
         if stale:
@@ -1143,12 +1193,13 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                 filter_active_serial(B, C, A, props, active_skin)
             else:
                 filter_active(B, C, A, props, active_skin)
+                balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
         if serial:
             pair_forces_serial(B, C, A, props, gravity, dt)
             advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
         else:
-            pair_forces(B, C, A, props, gravity, dt)
-            advance_balls(B, C, A, WC, Wl, props, dt, chunk_max)
+            pair_forces(B, C, A, props, gravity, dt, pair_parts)
+            advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, ball_parts)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw

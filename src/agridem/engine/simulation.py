@@ -712,7 +712,7 @@ class Simulation:
                                           self.wall_contacts, self.walls, self.props,
                                           self.gravity, self.dt, self.skin, self._active_skin(),
                                           1 if first else stop - self.step, self._chunk,
-                                          self._wall_disp)
+                                          self._wall_disp, numba.get_num_threads())
                 self.step += done
                 self.time += done * self.dt
                 if first:
