@@ -102,16 +102,14 @@ def pair_forces(B, C, A, props, gravity, dt, parts):
     """
     n = B.pos.shape[0]
     for p in prange(parts.shape[0] - 1):
-        for c in range(parts[p], parts[p + 1]):
-            _pair_rows(B, C, A, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
+        _pair_rows(B, C, A, props, gravity, dt, min(n, parts[p] * CHUNK),
+                   min(n, parts[p + 1] * CHUNK))
 
 
 @njit(cache=True)
 def pair_forces_serial(B, C, A, props, gravity, dt):
     """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    n = B.pos.shape[0]
-    for c in range((n + CHUNK - 1) // CHUNK):
-        _pair_rows(B, C, A, props, gravity, dt, c * CHUNK, min(n, (c + 1) * CHUNK))
+    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0])
 
 
 @njit(cache=True, parallel=True)
