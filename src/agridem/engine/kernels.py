@@ -318,7 +318,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
     q = 0
     q1 = 0
     xi = yi = zi = ri = imi = vi0 = vi1 = vi2 = wi0 = wi1 = wi2 = 0.0
-    mi = 0
+    mi = np.uint32(0)
     in_row = False
     while ii < r1:
         # Sweep 1, row after row until the block is full: every active candidate is
@@ -341,7 +341,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
                 yi = b_pos[i, 1]
                 zi = b_pos[i, 2]
                 ri = b_radius[i]
-                mi = b_material[i]
+                mi = np.uint32(b_material[i])
                 imi = b_inv_mass[i]
                 vi0 = b_vel[i, 0]
                 vi1 = b_vel[i, 1]
@@ -363,7 +363,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             dy = b_pos[j, 1] - yi
             dz = b_pos[j, 2] - zi
             rj = b_radius[j]
-            mj = b_material[j]
+            mj = np.uint32(b_material[j])
             reach = ri + rj + props[mi, mj, P_RGAP]
             d2 = dx * dx + dy * dy + dz * dz
             bonded = has_bonds and c_bstate[k] == BONDED
@@ -763,9 +763,9 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
             z = b_pos[i, 2]
             r = b_radius[i]
             kept_facets = 0
-            mi = b_material[i]
+            mi = np.uint32(b_material[i])
             for k in range(w0, w1):
-                pc = w_piece[k]
+                pc = np.uint32(w_piece[k])
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
                     w_ptype[pc], piece_row(w_geom, pc), w_pflags[pc], x, y, z, r)
                 w_q[k, 0] = qx
@@ -786,8 +786,8 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                 _resolve_facets(w_piece, w_feature, w_keep, w_cflag, w_q, w_fs, w_fn, w_nold,
                                 w_ptype, w_pwall, w_pvid, w0, w1, r)
             for k in range(w0, w1):
-                pc = w_piece[k]
-                w = w_pwall[pc]
+                pc = np.uint32(w_piece[k])
+                w = np.uint32(w_pwall[pc])
                 pw = law_props(props, mi, wl_material[w])
                 if w_keep[k] == 0:
                     if w_cflag[k] != 0:

@@ -1,0 +1,188 @@
+"""The blocked, vectorized pair pass: the same law as one contact at a time, and the same
+bits wherever a contact falls in a block and however the work is cut between threads."""
+import numpy as np
+import pytest
+from numba import njit
+
+from agridem.bench import build_b1
+from agridem.engine import arrays as A
+from agridem.engine import kernels as K
+from agridem.engine.contact import F_ACTIVE, F_NORMAL, F_SLIP, law_flag, linear_law, pick
+
+
+@njit(fastmath=K.FAST, error_model="numpy")
+def _one_at_a_time(S, nb, dt):
+    """linear_law, contact by contact, on the columns of a law block (the walls' path),
+    compiled with the same floating-point flags."""
+    out = np.empty((10, nb))
+    for s in range(nb):
+        flag = np.uint8((F_ACTIVE if S[K._WAS_ACTIVE + s] != 0.0 else 0)
+                        | (F_NORMAL if S[K._HAS_NORMAL + s] != 0.0 else 0))
+        dx = S[K._DX + s]
+        dy = S[K._DY + s]
+        dz = S[K._DZ + s]
+        ri = S[K._R1 + s]
+        rj = S[K._R2 + s]
+        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+        gap = dist - ri - rj
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        ai = ri + 0.5 * gap
+        aj = rj + 0.5 * gap
+        wi0, wi1, wi2 = S[K._W1X + s], S[K._W1Y + s], S[K._W1Z + s]
+        wj0, wj1, wj2 = S[K._W2X + s], S[K._W2Y + s], S[K._W2Z + s]
+        u1x = S[K._V1X + s] + ai * (wi1 * nz - wi2 * ny)
+        u1y = S[K._V1Y + s] + ai * (wi2 * nx - wi0 * nz)
+        u1z = S[K._V1Z + s] + ai * (wi0 * ny - wi1 * nx)
+        u2x = S[K._V2X + s] - aj * (wj1 * nz - wj2 * ny)
+        u2y = S[K._V2Y + s] - aj * (wj2 * nx - wj0 * nz)
+        u2z = S[K._V2Z + s] - aj * (wj0 * ny - wj1 * nx)
+        twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+        lp = (S[K._KN + s], S[K._KS + s], S[K._MU + s], S[K._BETA_N + s], S[K._BETA_S + s],
+              S[K._DP_MODE + s], S[K._RGAP + s], S[K._LIN_MODE + s])
+        flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(lp, flag, S[K._FSX + s], S[K._FSY + s], S[K._FSZ + s], S[K._FN0 + s],
+                       S[K._NOX + s], S[K._NOY + s], S[K._NOZ + s], gap, nx, ny, nz,
+                       (u2x - u1x) * dt, (u2y - u1y) * dt, (u2z - u1z) * dt, twist,
+                       S[K._IMS + s], dt, S[K._BONDED + s] != 0.0)
+        out[0, s] = 1.0 if (flag & F_SLIP) else 0.0
+        out[1, s] = sx
+        out[2, s] = sy
+        out[3, s] = sz
+        out[4, s] = fn
+        out[5, s] = e_slip
+        out[6, s] = e_dash
+        out[7, s] = fx
+        out[8, s] = fy
+        out[9, s] = fz
+    return out
+
+
+def _random_block(rng, nb):
+    """Contacts of every kind: new and old, sticking and sliding, every dashpot mode,
+    with and without dashpots, both normal-force modes, bonded or not."""
+    S = np.zeros(K._LAW_IN)
+    col = lambda q: slice(q, q + nb)  # noqa: E731
+    S[col(K._KN)] = rng.uniform(1e3, 1e5, nb)
+    S[col(K._KS)] = rng.choice([0.0, 5e3, 2e4], nb)
+    S[col(K._MU)] = rng.choice([0.0, 0.3, 1.0], nb)
+    S[col(K._BETA_N)] = rng.choice([0.0, 0.2], nb)
+    S[col(K._BETA_S)] = rng.choice([0.0, 0.1], nb)
+    S[col(K._DP_MODE)] = rng.integers(0, 4, nb)
+    S[col(K._RGAP)] = rng.choice([0.0, 1e-5], nb)
+    S[col(K._LIN_MODE)] = rng.integers(0, 2, nb)
+    S[col(K._WAS_ACTIVE)] = rng.integers(0, 2, nb)
+    S[col(K._HAS_NORMAL)] = rng.integers(0, 2, nb)
+    S[col(K._BONDED)] = rng.integers(0, 2, nb)
+    for q in (K._FSX, K._FSY, K._FSZ):
+        S[col(q)] = rng.normal(0.0, 0.02, nb)
+    S[col(K._FN0)] = rng.uniform(0.0, 5.0, nb)
+    no = rng.normal(size=(nb, 3))
+    no /= np.linalg.norm(no, axis=1)[:, None]
+    S[col(K._NOX)], S[col(K._NOY)], S[col(K._NOZ)] = no.T
+    d = rng.normal(size=(nb, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    # Centre distances from 1.5 um overlap to 1 um gap (some beyond the reference gap).
+    d *= (2e-3 + rng.uniform(-1.5e-6, 1e-6, nb))[:, None]
+    S[col(K._DX)], S[col(K._DY)], S[col(K._DZ)] = d.T
+    S[col(K._R1)] = 1e-3
+    S[col(K._R2)] = 1e-3
+    for q in (K._V1X, K._V1Y, K._V1Z, K._V2X, K._V2Y, K._V2Z):
+        S[col(q)] = rng.normal(0.0, 0.05, nb)
+    for q in (K._W1X, K._W1Y, K._W1Z, K._W2X, K._W2Y, K._W2Z):
+        S[col(q)] = rng.normal(0.0, 20.0, nb)
+    S[col(K._IMS)] = rng.uniform(100.0, 1e4, nb)
+    return S
+
+
+@pytest.mark.parametrize("nb", [K.PAIR_BLOCK, 7])  # a full block and a vector remainder
+def test_the_vectorized_law_is_the_law_contact_by_contact(nb):
+    rng = np.random.default_rng(11)
+    slides = []
+    touch_all = []
+    for _ in range(20):
+        S = _random_block(rng, nb)
+        O = np.empty(K._LAW_OUT)
+        K._law_sweep(S, O, nb, 2e-6)
+        ref = _one_at_a_time(S, nb, 2e-6)
+        touching = O[K._OGAP:K._OGAP + nb] <= S[K._RGAP:K._RGAP + nb]
+        touch_all.extend(touching)
+        names = (K._SLIP, K._OFSX, K._OFSY, K._OFSZ, K._OFN, K._ESLIP, K._EDASH, K._OTX,
+                 K._OTY, K._OTZ)
+        for q, row in enumerate(names):
+            # The walls' scalar path may contract a multiply-add differently: last bits.
+            np.testing.assert_allclose(O[row:row + nb][touching], ref[q][touching],
+                                       rtol=1e-12, atol=1e-18)
+        slides.extend(ref[0][touching])
+    assert 0.1 < np.mean(slides) < 0.9  # contacts that slide and contacts that stick
+    assert 0.1 < np.mean(touch_all) < 0.95  # and candidates beyond the reference gap
+
+
+def test_a_contact_gets_the_same_bits_anywhere_in_a_block():
+    """Vector lanes and the scalar remainder agree, so the bits cannot depend on where a
+    block starts (which depends on how the rows are cut between threads)."""
+    rng = np.random.default_rng(12)
+    nb = K.PAIR_BLOCK
+    S = _random_block(rng, nb)
+    full = np.empty(K._LAW_OUT)
+    K._law_sweep(S, full, nb, 2e-6)
+    for shift in (1, 2, 3, 5):
+        rolled = np.concatenate([np.roll(S[q:q + nb], shift) for q in range(0, K._LAW_IN, nb)])
+        out = np.empty(K._LAW_OUT)
+        K._law_sweep(rolled, out, nb, 2e-6)
+        for row in range(0, K._LAW_OUT, nb):
+            np.testing.assert_array_equal(np.roll(full[row:row + nb], shift), out[row:row + nb])
+    short = np.empty(K._LAW_OUT)
+    K._law_sweep(S, short, 3, 2e-6)  # remainder only
+    for row in range(0, K._LAW_OUT, nb):
+        np.testing.assert_array_equal(full[row:row + 3], short[row:row + 3])
+
+
+def test_pick_is_exact():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=100) * 10.0 ** rng.integers(-300, 300, 100), rng.normal(size=100)
+    for x, y in zip(a, b):
+        assert pick(True, x, y) == x and pick(False, x, y) == y
+
+
+def test_law_flag_sets_active_and_slip():
+    assert law_flag(np.uint8(F_NORMAL | F_SLIP), False) == F_NORMAL | F_ACTIVE
+    assert law_flag(np.uint8(0), True) == F_ACTIVE | F_SLIP
+
+
+@pytest.mark.parametrize("work", [[1.0] * 40, [3.0] * 20 + [2.0] * 20, [5.0, 0, 0, 1.0],
+                                  [0.0, 0.0], [1.0]])
+@pytest.mark.parametrize("nparts", [1, 2, 3])
+def test_runs_of_chunks_cover_everything_once_and_share_the_work(work, nparts):
+    work = np.array(work)
+    parts = np.empty(nparts + 1, np.int64)
+    K._cut(work, parts)
+    assert parts[0] == 0 and parts[-1] == len(work) and (np.diff(parts) >= 0).all()
+    share = work.sum() / nparts
+    for p in range(nparts):
+        assert abs(work[parts[p]:parts[p + 1]].sum() - share) <= work.max() + 1e-12
+
+
+def test_the_cut_between_threads_changes_no_bit():
+    sim = build_b1(2500)
+    sim.run(3000)  # the bed has landed: contacts of every kind
+    B, C, WC, Wl = sim.balls, sim.pairs, sim.wall_contacts, sim.walls
+    act = A.active_for(None, sim.n_balls, len(C.pj))
+    K.filter_active(B, C, act, sim.props, sim._active_skin())
+    nchunks = (sim.n_balls + K.CHUNK - 1) // K.CHUNK
+    saved = [a.copy() for a in B], [a.copy() for a in C], [a.copy() for a in WC]
+    results = []
+    for parts in ([0, nchunks], [0, 1, nchunks], [0, nchunks - 1, nchunks], [0, 3, 5, nchunks]):
+        for tup, keep in zip((B, C, WC), saved):
+            for a, s in zip(tup, keep):
+                a[...] = s
+        parts = np.array(parts, np.int64)
+        chunk_max = K.chunk_buffer(sim.n_balls)
+        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts)
+        K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
+        results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, C.fs, C.load,
+                                           WC.force, chunk_max)])
+    for other in results[1:]:
+        for x, y in zip(results[0], other):
+            np.testing.assert_array_equal(x, y)
