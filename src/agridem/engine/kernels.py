@@ -337,6 +337,12 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
                 b_torque[i, 0] = 0.0
                 b_torque[i, 1] = 0.0
                 b_torque[i, 2] = 0.0
+                q = c_row_ptr[i]
+                q1 = q + a_count[i]
+                if q == q1:
+                    # Most rows of a loose or falling bed: nothing to list.
+                    ii += 1
+                    continue
                 xi = b_pos[i, 0]
                 yi = b_pos[i, 1]
                 zi = b_pos[i, 2]
@@ -349,8 +355,6 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
                 wi0 = b_spin[i, 0]
                 wi1 = b_spin[i, 1]
                 wi2 = b_spin[i, 2]
-                q = c_row_ptr[i]
-                q1 = q + a_count[i]
                 in_row = True
             if q == q1:
                 ii += 1
@@ -1184,6 +1188,8 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     nparts = max(1, threads)
     pair_parts = np.empty(nparts + 1, np.int64)
     ball_parts = np.empty(nparts + 1, np.int64)
+    pair_parts[0] = ball_parts[0] = 0
+    pair_parts[nparts] = ball_parts[nparts] = nchunks
     stale = True
     for s in range(nsteps):
         if stale:
@@ -1191,7 +1197,8 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                 filter_active_serial(B, C, A, props, active_skin)
             else:
                 filter_active(B, C, A, props, active_skin)
-                balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
+                if nparts > 1:
+                    balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
         if serial:
             pair_forces_serial(B, C, A, props, gravity, dt)
             advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
