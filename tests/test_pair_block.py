@@ -11,41 +11,20 @@ from agridem.engine.contact import F_ACTIVE, F_NORMAL, F_SLIP, law_flag, linear_
 
 
 @njit(fastmath=K.FAST, error_model="numpy")
-def _one_at_a_time(S, nb, dt):
-    """linear_law, contact by contact, on the columns of a law block (the walls' path),
-    compiled with the same floating-point flags."""
+def _one_at_a_time(S, G, nb, dt):
+    """linear_law, contact by contact, on the columns of a law block (the walls' path,
+    compiled with the same floating-point flags), with the block's geometry ``G``."""
     out = np.empty((10, nb))
     for s in range(nb):
         flag = np.uint8((F_ACTIVE if S[K._WAS_ACTIVE + s] != 0.0 else 0)
                         | (F_NORMAL if S[K._HAS_NORMAL + s] != 0.0 else 0))
-        dx = S[K._DX + s]
-        dy = S[K._DY + s]
-        dz = S[K._DZ + s]
-        ri = S[K._R1 + s]
-        rj = S[K._R2 + s]
-        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
-        gap = dist - ri - rj
-        inv = 1.0 / dist
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        ai = ri + 0.5 * gap
-        aj = rj + 0.5 * gap
-        wi0, wi1, wi2 = S[K._W1X + s], S[K._W1Y + s], S[K._W1Z + s]
-        wj0, wj1, wj2 = S[K._W2X + s], S[K._W2Y + s], S[K._W2Z + s]
-        u1x = S[K._V1X + s] + ai * (wi1 * nz - wi2 * ny)
-        u1y = S[K._V1Y + s] + ai * (wi2 * nx - wi0 * nz)
-        u1z = S[K._V1Z + s] + ai * (wi0 * ny - wi1 * nx)
-        u2x = S[K._V2X + s] - aj * (wj1 * nz - wj2 * ny)
-        u2y = S[K._V2Y + s] - aj * (wj2 * nx - wj0 * nz)
-        u2z = S[K._V2Z + s] - aj * (wj0 * ny - wj1 * nx)
-        twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
         lp = (S[K._KN + s], S[K._KS + s], S[K._MU + s], S[K._BETA_N + s], S[K._BETA_S + s],
               S[K._DP_MODE + s], S[K._RGAP + s], S[K._LIN_MODE + s])
-        flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(lp, flag, S[K._FSX + s], S[K._FSY + s], S[K._FSZ + s], S[K._FN0 + s],
-                       S[K._NOX + s], S[K._NOY + s], S[K._NOZ + s], gap, nx, ny, nz,
-                       (u2x - u1x) * dt, (u2y - u1y) * dt, (u2z - u1z) * dt, twist,
-                       S[K._IMS + s], dt, S[K._BONDED + s] != 0.0)
+        flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = linear_law(
+            lp, flag, S[K._FSX + s], S[K._FSY + s], S[K._FSZ + s], S[K._FN0 + s],
+            S[K._NOX + s], S[K._NOY + s], S[K._NOZ + s], G[K._OGAP + s], G[K._ONX + s],
+            G[K._ONY + s], G[K._ONZ + s], G[K._ODDX + s], G[K._ODDY + s], G[K._ODDZ + s],
+            G[K._OTWIST + s], S[K._IMS + s], dt, S[K._BONDED + s] != 0.0)
         out[0, s] = 1.0 if (flag & F_SLIP) else 0.0
         out[1, s] = sx
         out[2, s] = sy
@@ -57,6 +36,25 @@ def _one_at_a_time(S, nb, dt):
         out[8, s] = fy
         out[9, s] = fz
     return out
+
+
+def _geometry(S, nb, dt):
+    """Normal, gap, arms, displacement increment and twist of a block, in numpy."""
+    col = lambda q: S[q:q + nb]  # noqa: E731
+    d = np.stack([col(K._DX), col(K._DY), col(K._DZ)], axis=1)
+    dist = np.linalg.norm(d, axis=1)
+    n = d / dist[:, None]
+    gap = dist - col(K._R1) - col(K._R2)
+    ai = col(K._R1) + 0.5 * gap
+    aj = col(K._R2) + 0.5 * gap
+    v1 = np.stack([col(K._V1X), col(K._V1Y), col(K._V1Z)], axis=1)
+    w1 = np.stack([col(K._W1X), col(K._W1Y), col(K._W1Z)], axis=1)
+    v2 = np.stack([col(K._V2X), col(K._V2Y), col(K._V2Z)], axis=1)
+    w2 = np.stack([col(K._W2X), col(K._W2Y), col(K._W2Z)], axis=1)
+    u1 = v1 + ai[:, None] * np.cross(w1, n)
+    u2 = v2 - aj[:, None] * np.cross(w2, n)
+    twist = 0.5 * np.einsum("ij,ij->i", w1 + w2, n) * dt
+    return n, gap, ai, aj, (u2 - u1) * dt, twist
 
 
 def _random_block(rng, nb):
@@ -105,7 +103,18 @@ def test_the_vectorized_law_is_the_law_contact_by_contact(nb):
         S = _random_block(rng, nb)
         O = np.empty(K._LAW_OUT)
         K._law_sweep(S, O, nb, 2e-6)
-        ref = _one_at_a_time(S, nb, 2e-6)
+        ref = _one_at_a_time(S, O, nb, 2e-6)
+        n, gap, ai, aj, dd, twist = _geometry(S, nb, 2e-6)
+        got = lambda q: O[q:q + nb]  # noqa: E731
+        close = dict(rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(np.stack([got(K._ONX), got(K._ONY), got(K._ONZ)], 1), n,
+                                   **close)
+        np.testing.assert_allclose(got(K._OGAP), gap, rtol=1e-9, atol=1e-18)  # a difference
+        np.testing.assert_allclose(got(K._OAI), ai, **close)
+        np.testing.assert_allclose(got(K._OAJ), aj, **close)
+        np.testing.assert_allclose(np.stack([got(K._ODDX), got(K._ODDY), got(K._ODDZ)], 1), dd,
+                                   rtol=1e-9, atol=1e-20)
+        np.testing.assert_allclose(got(K._OTWIST), twist, rtol=1e-9, atol=1e-20)
         touching = O[K._OGAP:K._OGAP + nb] <= S[K._RGAP:K._RGAP + nb]
         touch_all.extend(touching)
         names = (K._SLIP, K._OFSX, K._OFSY, K._OFSZ, K._OFN, K._ESLIP, K._EDASH, K._OTX,
