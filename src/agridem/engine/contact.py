@@ -172,8 +172,8 @@ def law_core(kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode, was_active, has_n
              bonded):
     """:func:`linear_law` for a contact within the reference gap, without a branch.
 
-    Every case is computed and the right one selected (``a if c else b``), so a
-    loop over contacts that calls this compiles to vector instructions (the pair
+    Every case is computed and the right one picked by arithmetic (:func:`pick`), so
+    a loop over contacts that calls this compiles to vector instructions (the pair
     pass, :func:`agridem.engine.kernels._pair_rows`), and no mispredicted branch
     throws work away: whether a contact slides or has just touched is
     unpredictable. ``has_normal``: ``no`` holds the previous step's normal.

@@ -452,9 +452,9 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             e_row[0, i - r0] += e_slip
             e_row[1, i - r0] += e_dash
             if S[_BONDED + s] != 0.0:
-                mi = b_material[i]
+                mi = np.uint32(b_material[i])
                 j = np.uint32(c_pj[k])
-                mj = b_material[j]
+                mj = np.uint32(b_material[j])
                 if props[mi, mj, P_MODEL] == MODEL_PBOND:
                     (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
                      bx, by, bz) = bond_law(
@@ -1122,11 +1122,11 @@ def balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts):
 
     A thread of the static schedule takes one run, so a pass ends when the busiest
     thread does: equal numbers of balls are not equal work (the bottom of a settled
-    bed has more contacts than its top and all the floor contacts: B1, 2 threads, a
-    60/40 split of the pair pass). The pair pass costs about one unit per active
-    candidate; the ball pass about one per ball, a third per end2 record and three
-    per wall candidate (measured on B1's settled bed). Results do not depend on
-    the cut: every chunk does the same work whichever thread runs it.
+    bed has more contacts than its top and all the floor contacts: on B1's settled
+    bed the two halves of the pair pass took 1.02 and 0.79 ms). The pair pass costs
+    about one unit per active candidate; the ball pass about one per ball, a third
+    per end2 record and three per wall candidate (measured on that bed). Results do
+    not depend on the cut: every chunk does the same work whichever thread runs it.
     """
     n = B.pos.shape[0]
     wp = np.zeros(nchunks)
