@@ -35,7 +35,7 @@ def test_in_place_remap_equals_a_gather():
 def _state(sim):
     c = sim.pairs
     return [sim.balls.pos, sim.balls.vel, sim.balls.spin, c.pi, c.pj, c.fs, c.fn, c.nold,
-            c.cflag, c.load, c.bstate, c.fbn, c.fbs, c.mbb, c.mbt, sim.balls.e_slip]
+            c.cflag, sim.pair_loads(), c.bstate, c.fbn, c.fbs, c.mbb, c.mbt, sim.balls.e_slip]
 
 
 @pytest.mark.parametrize("bonded", [False, True])
@@ -62,9 +62,9 @@ def test_builds_in_place_match_builds_into_new_arrays(bonded, monkeypatch):
 
 
 def test_format_2_checkpoints_load_with_per_ball_energies(tmp_path):
-    """Format 2 kept the ball-ball slip and dashpot energies per pair (and col_idx as
-    int64): a run restored from one continues as the uninterrupted run does, and the
-    energy ledger keeps every joule."""
+    """Format 2 kept the ball-ball slip and dashpot energies per pair (and an end2 index,
+    which format 4 rebuilds): a run restored from one continues as the uninterrupted run
+    does, and the energy ledger keeps every joule."""
     import json
 
     sim = _shuffled_bed(False)
@@ -84,11 +84,11 @@ def test_format_2_checkpoints_load_with_per_ball_energies(tmp_path):
         share = np.where(rows > 0, per_ball / np.maximum(rows, 1), 0.0)
         arrays[f"pairs.{name}"] = share[pi]
         assert np.all(per_ball[rows == 0] == 0.0)
-    arrays["pairs.col_idx"] = arrays["pairs.col_idx"].astype(np.int64)
+    arrays["pairs.col_idx"] = np.argsort(arrays["pairs.pj"], kind="stable").astype(np.int64)
     old = tmp_path / "v2.npz"
     np.savez(old, **arrays)
     restored = type(sim).load_checkpoint(old)
-    assert restored.pairs.col_idx.dtype == np.int32
+    np.testing.assert_array_equal(restored.pair_loads(), sim.pair_loads())
     for key in ("slip", "dashpot", "balance"):
         assert restored.energy()[key] == pytest.approx(sim.energy()[key], rel=1e-12, abs=1e-18)
     sim.run(300)
@@ -163,9 +163,7 @@ def test_the_active_list_changes_no_bit(kind, active_skin, period, monkeypatch):
     if kind != "bonded" and period != 3:  # bonded: all candidates are bonded, all stay
         listed = np.zeros(len(filtered.pairs.pj), bool)
         a = filtered._active
-        for i in range(filtered.n_balls):
-            r0 = filtered.pairs.row_ptr[i]
-            listed[a.k[r0:r0 + a.count[i]]] = True
+        listed[a.k[:a.ptr[-1]]] = True
         assert listed.sum() < len(listed)
         assert listed[filtered.pairs.cflag != 0].all()
     with monkeypatch.context() as m:
@@ -200,3 +198,68 @@ def test_a_pair_left_out_is_listed_again_before_it_touches(monkeypatch):
 def test_a_bad_active_skin_is_refused(bad):
     with pytest.raises(ConfigError, match="active_skin"):
         Simulation(active_skin=bad)
+
+
+def _loads_by_pair(sim):
+    """{(i, j): load record} of the pairs that carry a load."""
+    loads = sim.pair_loads()
+    held = np.flatnonzero(np.any(loads != 0.0, axis=1))
+    return {(int(sim.pairs.pi[k]), int(sim.pairs.pj[k])): loads[k] for k in held}
+
+
+def test_the_loads_of_the_last_step_survive_a_build_a_restart_and_a_renumbering(tmp_path):
+    """The loads live with the active list; a build carries them to the new table, a
+    checkpoint stores them, a renumbering moves them: the monitors read the same."""
+    sim = build_b1(2500)
+    sim.run(3000)
+    before = _loads_by_pair(sim)
+    assert len(before) > 300
+    ratios = [sim.unbalanced_ratio(kind) for kind in ("mean", "average", "local")]
+    dt = sim.critical_timestep()
+    m = len(sim.pairs.pj)
+    sim.skin *= 1.5  # a wider list: every pair moves to a new index
+    sim.rebuild_neighbours()
+    assert len(sim.pairs.pj) > m
+    after = _loads_by_pair(sim)
+    assert after.keys() == before.keys()
+    for key, load in before.items():
+        np.testing.assert_array_equal(after[key], load)
+    assert [sim.unbalanced_ratio(kind) for kind in ("mean", "average", "local")] == ratios
+    assert sim.critical_timestep() == dt
+    path = tmp_path / "c.npz"
+    sim.save_checkpoint(path)
+    restored = Simulation.load_checkpoint(path)
+    np.testing.assert_array_equal(restored.pair_loads(), sim.pair_loads())
+    assert [restored.unbalanced_ratio(kind) for kind in ("mean", "average", "local")] == ratios
+    assert restored.critical_timestep() == dt
+    order = sim.sort_balls(cell=5e-3)
+    new_id = np.empty_like(order)
+    new_id[order] = np.arange(len(order))
+    moved = _loads_by_pair(sim)
+    assert len(moved) == len(before)
+    for (i, j), load in before.items():
+        a, b = new_id[i], new_id[j]
+        if a < b:
+            np.testing.assert_array_equal(moved[(a, b)], load)
+        else:  # the ends swapped: the force on end2 changes sign, the arms swap
+            np.testing.assert_array_equal(moved[(b, a)][[0, 1, 2, 6, 7]],
+                                          [-load[0], -load[1], -load[2], load[7], load[6]])
+
+
+def test_the_gather_by_slots_sums_every_pair_load():
+    """Each ball's force is gravity plus the loads of its pairs, gathered through the
+    active slots (end1 gets -F, end2 +F)."""
+    sim = build_b1(2500)
+    sim.run(2000)
+    b, c = sim.balls, sim.pairs
+    loads = sim.pair_loads()
+    expected = b.mass[:, None] * sim.gravity
+    np.subtract.at(expected, c.pi, loads[:, 0:3])
+    np.add.at(expected, c.pj, loads[:, 0:3])
+    walls = np.zeros_like(expected)
+    np.subtract.at(walls, sim.wall_contacts.ball, sim.wall_contacts.force
+                   * sim.wall_contacts.keep[:, None])
+    scale = np.abs(loads[:, 0:3]).max()
+    np.testing.assert_allclose(b.force, expected + walls, rtol=0, atol=1e-12 * scale)
+    a = sim._active
+    assert a.ptr[-1] < 0.5 * len(c.pj)  # a landing bed: most candidates are not listed

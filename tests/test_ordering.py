@@ -66,7 +66,7 @@ def test_sorting_keeps_every_contact_state(bonded, tmp_path):
     # Only the summation order changed: the two runs agree to round-off (which chaos
     # amplifies over longer runs).
     # Unbalanced forces are differences of contact forces: compare at their scale.
-    scale = np.abs(a.pairs.force).max()
+    scale = np.abs(a.pair_loads()[:, 0:3]).max()
     np.testing.assert_allclose(b.balls.force, a.balls.force[order], rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(b.balls.pos, a.balls.pos[order], rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.balls.torque, a.balls.torque[order], rtol=0,

@@ -188,9 +188,10 @@ def test_the_cut_between_threads_changes_no_bit():
                 a[...] = s
         parts = np.array(parts, np.int64)
         chunk_max = K.chunk_buffer(sim.n_balls)
-        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts)
+        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
+                      np.empty((2, sim.n_balls)))
         K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
-        results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, C.fs, C.load,
+        results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, C.fs, act.load,
                                            WC.force, chunk_max)])
     for other in results[1:]:
         for x, y in zip(results[0], other):

@@ -1,6 +1,7 @@
 """agridem: a discrete element virtual laboratory for agricultural granular materials."""
 import hashlib
 import os
+import sys
 from pathlib import Path
 
 from agridem._version import __version__
@@ -56,5 +57,45 @@ def _prefer_openmp_threads() -> None:
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
+# Blocks from this size up get their own mappings, which free() returns to the system.
+MMAP_THRESHOLD = 1 << 20
+
+
+def _return_freed_blocks() -> None:
+    """Keep glibc's malloc from holding freed memory that the process no longer uses.
+
+    glibc serves a block above its mmap threshold with a mapping of its own, given
+    back to the system when the block is freed, but it raises the threshold (up to
+    32 MiB) to the size of every such block freed. After a few neighbour builds their
+    temporary arrays, a few MiB each, then come from the heap, which they fragment,
+    and the resident set grows by the fragments: B1 with 160,000 balls peaked 9 MiB
+    higher (30 MiB before the builds were trimmed). Setting the threshold fixes it at
+    ``MMAP_THRESHOLD`` (``mallopt(M_MMAP_THRESHOLD)``; smaller blocks keep coming
+    from the heap). The environment variable ``AGRIDEM_MMAP_THRESHOLD`` (bytes) sets
+    another value, ``0`` leaves malloc alone, and so does a threshold the user gave
+    glibc (``MALLOC_MMAP_THRESHOLD_``, ``GLIBC_TUNABLES``). Results do not depend on it.
+    """
+    if not sys.platform.startswith("linux") or "MALLOC_MMAP_THRESHOLD_" in os.environ:
+        return
+    if "mmap_threshold" in os.environ.get("GLIBC_TUNABLES", ""):
+        return
+    try:
+        value = int(os.environ.get("AGRIDEM_MMAP_THRESHOLD", MMAP_THRESHOLD))
+    except ValueError:
+        return
+    if value <= 0:
+        return
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt  # glibc; other C libraries may lack it
+    except (OSError, AttributeError):
+        return
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    m_mmap_threshold = -3
+    mallopt(m_mmap_threshold, min(value, 1 << 30))
+
+
 _use_source_keyed_numba_cache()
 _prefer_openmp_threads()
+_return_freed_blocks()

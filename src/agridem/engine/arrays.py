@@ -41,27 +41,20 @@ class Balls(NamedTuple):
 class Pairs(NamedTuple):
     """Ball-ball candidate pairs (end1 = ``i`` < end2 = ``j``), CSR by ``i``.
 
-    ``col_ptr``/``col_idx`` list, for every ball, the pairs in which it is end2,
-    in ascending pair order, so forces are gathered in a fixed order whatever
-    the thread count. The history fields may be the leading rows of larger
-    buffers: a neighbour build rewrites them in place and grows into the room
-    (:func:`agridem.engine.neighbor.build_pairs`).
+    The history fields may be the leading rows of larger buffers: a neighbour
+    build rewrites them in place and grows into the room
+    (:func:`agridem.engine.neighbor.build_pairs`). The pairs' loads of the last
+    step are kept with the active candidates (:class:`Active`), the only pairs
+    that can carry one.
     """
 
     row_ptr: np.ndarray  # (n+1,) int64
     pi: np.ndarray  # (m,) int32
     pj: np.ndarray  # (m,) int32
-    col_ptr: np.ndarray  # (n+1,) int64
-    col_idx: np.ndarray  # (m,) int32
     fs: np.ndarray  # (m, 3) shear force on end2
     fn: np.ndarray  # (m,) linear normal force, compression positive
     nold: np.ndarray  # (m, 3) normal of the previous step
     cflag: np.ndarray  # (m,) uint8 contact flags (contact.F_*)
-    # The pair's load of this step as one record per pair (the gather of the
-    # per-ball pass then reads one cache line per pair): force on end2 F (0:3),
-    # c = n x F (3:6), arms a1, a2 from the centres to the contact point (6:8).
-    # End1 receives -F and torque -a1 c, end2 +F and -a2 c (plus bond moments).
-    load: np.ndarray  # (m, 8)
     # Parallel-bond state; length m when bonds are in use, else 0.
     bstate: np.ndarray  # (mb,) int8: 0 none, 1 broken tension, 2 broken shear, 3 bonded
     fbn: np.ndarray  # (mb,) bond normal force, tension positive
@@ -70,26 +63,37 @@ class Pairs(NamedTuple):
     mbb: np.ndarray  # (mb, 3) bond bending moment on end2
     e_bond_break: np.ndarray  # (mb,) strain energy released at breakage, J
 
-    @property
-    def force(self) -> np.ndarray:
-        """(m, 3) view: total force on end2 this step."""
-        return self.load[:, 0:3]
-
-    @property
-    def arm(self) -> np.ndarray:
-        """(m, 2) view: distances from the two centres to the contact point."""
-        return self.load[:, 6:8]
-
 
 class Active(NamedTuple):
     """The second level of the Verlet list: in every row of :class:`Pairs`, the
     candidates that can touch before some ball has moved half the active skin
-    (:func:`agridem.engine.kernels.filter_active`). Scratch, refreshed whenever
-    the cycle loop starts, so it is not part of a checkpoint.
+    (:func:`agridem.engine.kernels.filter_active`), listed compactly as *slots*,
+    with the load record of each slot and the index by end2 that the per-ball
+    gather walks.
+
+    Row ``i``'s slots are ``ptr[i]:ptr[i + 1]``, slot ``s`` is pair ``k[s]``; the
+    slots of ball ``j`` as end2 are ``col_idx[col_ptr[j]:col_ptr[j + 1]]``, in
+    ascending pair order, so forces are gathered in a fixed order whatever the
+    thread count. Only contacts and bonds carry a load, and every one of them is
+    active, so the loads live here rather than with all the candidates (in a falling
+    bed a tenth of them, in a settled one 60 %). The list is refreshed whenever the
+    cycle loop starts; a neighbour build carries it to the new table
+    (:func:`agridem.engine.neighbor.carry_active`), so the monitors read the last
+    step's loads between runs. The slot arrays have room for every candidate
+    (``np.zeros``: pages beyond the slots in use are never made resident).
     """
 
-    count: np.ndarray  # (n,) int32 active candidates of row i
-    k: np.ndarray  # (>= m,) int32 their pair indices, from row_ptr[i] on
+    count: np.ndarray  # (n,) int32 active candidates of row i (the filter's count)
+    cand: np.ndarray  # (>= m,) int32 the filter's scratch: row i's from row_ptr[i] on
+    ptr: np.ndarray  # (n+1,) int64 row i's slots
+    k: np.ndarray  # (>= m,) int32 pair index of each slot
+    # The slot's load of the last step as one record (the gather of the per-ball
+    # pass then reads one cache line per slot): force on end2 F (0:3),
+    # c = n x F (3:6), arms a1, a2 from the centres to the contact point (6:8).
+    # End1 receives -F and torque -a1 c, end2 +F and -a2 c (plus bond moments).
+    load: np.ndarray  # (>= m, 8)
+    col_ptr: np.ndarray  # (n+1,) int64
+    col_idx: np.ndarray  # (>= m,) int32 slots, by end2
     offset: np.ndarray  # (n, 3) float32 p - p_build at the last filter
 
 
@@ -157,19 +161,48 @@ def empty_balls(n: int = 0) -> Balls:
 def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
     mb = m if bonds else 0
     return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
-                 np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros((m, 3)), np.zeros(m),
-                 np.zeros((m, 3)), np.zeros(m, np.uint8), np.zeros((m, 8)), np.zeros(mb, np.int8),
-                 np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
+                 np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8),
+                 np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb),
+                 np.zeros((mb, 3)), np.zeros(mb))
+
+
+def empty_active(n: int, m: int) -> Active:
+    """An active list of ``n`` rows with room for ``m`` candidates and no slot in use."""
+    return Active(np.zeros(n, np.int32), np.zeros(m, np.int32), np.zeros(n + 1, np.int64),
+                  np.zeros(m, np.int32), np.zeros((m, 8)), np.zeros(n + 1, np.int64),
+                  np.zeros(m, np.int32), np.zeros((n, 3), np.float32))
 
 
 def active_for(active: Active | None, n: int, m: int) -> Active:
-    """``active`` if it fits ``n`` balls and ``m`` pairs, else a new one, with room for
-    25 % more pairs (growth between builds then reuses it; ``np.zeros`` room is not
-    resident until it is used)."""
+    """``active`` if it fits ``n`` balls and ``m`` pairs, else one with room for 25 %
+    more pairs (growth between builds then reuses it) and the same slots: the loads
+    of the last step survive the move, and balls added since have no slot yet."""
     if active is not None and active.count.shape[0] == n and active.k.shape[0] >= m:
         return active
-    return Active(np.zeros(n, np.int32), np.zeros(m + m // 4, np.int32),
-                  np.zeros((n, 3), np.float32))
+    new = empty_active(n, m + m // 4)
+    n0 = -1 if active is None else active.count.shape[0]
+    na = 0 if n0 < 0 else int(active.ptr[n0])
+    if 0 <= n0 <= n and na <= new.k.shape[0]:
+        for name in ("ptr", "col_ptr"):
+            getattr(new, name)[:n0 + 1] = getattr(active, name)
+            getattr(new, name)[n0 + 1:] = getattr(active, name)[n0]
+        for name in ("k", "load", "col_idx"):
+            getattr(new, name)[:na] = getattr(active, name)[:na]
+    return new
+
+
+def active_slots(active: Active | None) -> int:
+    """Number of slots in use."""
+    return 0 if active is None or active.ptr.shape[0] == 0 else int(active.ptr[-1])
+
+
+def pair_loads(pairs: Pairs, active: Active | None) -> np.ndarray:
+    """The (m, 8) load records of every candidate pair (zero where it carries none)."""
+    load = np.zeros((pairs.pj.shape[0], 8))
+    na = active_slots(active)
+    if na:
+        load[active.k[:na]] = active.load[:na]
+    return load
 
 
 def empty_wall_contacts(n: int, m: int = 0) -> WallContacts:

@@ -79,37 +79,34 @@ from agridem.engine.pbond import BONDED, bond_law, bond_props
 # the thread count, so results stay bitwise reproducible.
 FAST = {"contract", "arcp"}
 SERIAL_BELOW = 500  # balls; smaller models run the cycle on one thread
-# Cycle loops shorter than this keep every candidate: the filter costs about a quarter
-# of a cycle and saves about a tenth of one (B1's settled bed), so a loop of a few
-# steps (a callback every step) would pay more than it saves.
-ACTIVE_MIN_STEPS = 8
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, A, props, gravity, dt, parts):
+def pair_forces(B, C, A, props, gravity, dt, parts, e_row):
     """Forces of the active ball-ball candidate pairs (``A``, see :func:`filter_active`),
     row by row (ball ``i`` and its pairs ``i < j``).
 
-    Each pair's load record ``C.load`` is stored once (for end2's gather and for
-    the monitors); end1's share, with gravity, is summed on the way into
-    ``B.force[i]`` and ``B.torque[i]``, so the per-ball pass reads only the pairs
-    where a ball is end2. The parallel loop hands each thread one run of chunks of
-    balls, ``parts[p]:parts[p + 1]`` (:func:`balance_parts`). Numba does not write
+    Each pair's load record is stored once, in its active slot ``A.load`` (for
+    end2's gather and for the monitors); end1's share, with gravity, is summed on
+    the way into ``B.force[i]`` and ``B.torque[i]``, so the per-ball pass reads only
+    the slots where a ball is end2. The parallel loop hands each thread one run of
+    chunks of balls, ``parts[p]:parts[p + 1]`` (:func:`balance_parts`). Numba does not write
     back through NamedTuple fields inside a prange body, so the work lives in a
-    plain function.
+    plain function. ``e_row`` (2, n) is scratch for the rows' energies (allocated by
+    the caller once per cycle loop: a fresh one every step would be large).
     """
     n = B.pos.shape[0]
     for p in prange(parts.shape[0] - 1):
         _pair_rows(B, C, A, props, gravity, dt, min(n, parts[p] * CHUNK),
-                   min(n, parts[p + 1] * CHUNK))
+                   min(n, parts[p + 1] * CHUNK), e_row)
 
 
 @njit(cache=True)
-def pair_forces_serial(B, C, A, props, gravity, dt):
+def pair_forces_serial(B, C, A, props, gravity, dt, e_row):
     """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0])
+    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0], e_row)
 
 
 @njit(cache=True, parallel=True)
@@ -121,14 +118,20 @@ def filter_active(B, C, A, props, active_skin):
     and its gap beyond the reference gap exceeds ``active_skin``: until a ball
     has moved that far, such a pair stays out of reach, and the pair pass would
     only test its distance and store nothing, so leaving it out changes no bit of
-    the results. Row ``i``'s active candidates are ``A.k[row_ptr[i] : row_ptr[i]
-    + A.count[i]]``, in ascending order; ``A.offset`` keeps every ball's
-    displacement since the build, as of this filter (``p - p_build`` is small, so
-    float32 holds it to 1e-7 of the skin).
+    the results. The kept candidates become the slots of :class:`~agridem.engine.
+    arrays.Active`, in ascending pair order, with the index by end2 (serial: it
+    is a counting sort). ``A.offset`` keeps every ball's displacement since the
+    build, as of this filter (``p - p_build`` is small, so float32 holds it to
+    1e-7 of the skin).
     """
     n = B.pos.shape[0]
-    for c in prange((n + CHUNK - 1) // CHUNK):
+    nchunks = (n + CHUNK - 1) // CHUNK
+    for c in prange(nchunks):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
+    _slot_starts(A, n)
+    for c in prange(nchunks):
+        _fill_slots(C, A, c * CHUNK, min(n, (c + 1) * CHUNK))
+    end2_index(C.pj, A)
 
 
 @njit(cache=True)
@@ -137,6 +140,9 @@ def filter_active_serial(B, C, A, props, active_skin):
     n = B.pos.shape[0]
     for c in range((n + CHUNK - 1) // CHUNK):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
+    _slot_starts(A, n)
+    _fill_slots(C, A, 0, n)
+    end2_index(C.pj, A)
 
 
 @njit(cache=True)
@@ -150,7 +156,7 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
     c_cflag = C.cflag
     c_bstate = C.bstate
     a_count = A.count
-    a_k = A.k
+    a_cand = A.cand
     a_offset = A.offset
     has_bonds = c_bstate.shape[0] == c_pj.shape[0] and c_pj.shape[0] > 0
     keep_all = math.isinf(active_skin)
@@ -179,9 +185,63 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
                     near = reach + active_skin
                     keep = dx * dx + dy * dy + dz * dz <= near * near
             # Written whatever keep says, and counted only when kept: no branch on it.
-            a_k[base + cnt] = kk
+            a_cand[base + cnt] = kk
             cnt += 1 if keep else 0
         a_count[i] = cnt
+
+
+@njit(cache=True)
+def _slot_starts(A, n):
+    a_ptr = A.ptr
+    a_ptr[0] = 0
+    for i in range(n):
+        a_ptr[i + 1] = a_ptr[i] + A.count[i]
+
+
+@njit(cache=True)
+def _fill_slots(C, A, r0, r1):
+    """Rows ``r0:r1`` of the filter's scratch into their slots. A slot's load is
+    zeroed unless its pair is flagged in contact: the pair pass then writes it
+    (the law's result, or zero as the contact opens), so every gathered load is
+    of this step."""
+    c_row_ptr = C.row_ptr
+    c_cflag = C.cflag
+    a_cand = A.cand
+    a_ptr = A.ptr
+    a_k = A.k
+    a_load = A.load
+    for i in range(r0, r1):
+        base = c_row_ptr[i]
+        s0 = a_ptr[i]
+        for t in range(a_ptr[i + 1] - s0):
+            k = a_cand[base + t]
+            a_k[s0 + t] = k
+            if c_cflag[np.uint64(k)] == 0:
+                for d in range(8):
+                    a_load[s0 + t, d] = 0.0
+
+
+@njit(cache=True)
+def end2_index(c_pj, A):
+    """``A.col_ptr`` / ``A.col_idx``: every ball's slots as end2 (``c_pj``: the pairs'
+    end2), in ascending order (a counting sort; ``A.count`` is its scratch)."""
+    n = A.ptr.shape[0] - 1
+    na = A.ptr[n]
+    a_k = A.k
+    a_col_ptr = A.col_ptr
+    a_col_idx = A.col_idx
+    fill = A.count
+    for j in range(n + 1):
+        a_col_ptr[j] = 0
+    for s in range(na):
+        a_col_ptr[c_pj[np.uint64(a_k[s])] + 1] += 1
+    for j in range(n):
+        a_col_ptr[j + 1] += a_col_ptr[j]
+        fill[j] = 0
+    for s in range(na):
+        j = c_pj[np.uint64(a_k[s])]
+        a_col_idx[a_col_ptr[j] + fill[j]] = s
+        fill[j] += 1
 
 
 # The pair pass's block of contacts, flat: quantity q of contact s is at q + s (the
@@ -265,7 +325,7 @@ def _law_sweep(S, O, nb, dt):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
+def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row):
     """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
     a scalar sweep over the active candidates that lists the contacts (their state,
     properties and the two balls' data into the block), the geometry and the law over
@@ -286,13 +346,11 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
     b_mass = B.mass
     b_force = B.force
     b_torque = B.torque
-    c_row_ptr = C.row_ptr
     c_pj = C.pj
     c_fs = C.fs
     c_fn = C.fn
     c_nold = C.nold
     c_cflag = C.cflag
-    c_load = C.load
     b_e_slip = B.e_slip
     b_e_dash = B.e_dash
     c_bstate = C.bstate
@@ -301,8 +359,9 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
     c_mbt = C.mbt
     c_mbb = C.mbb
     c_e_bond_break = C.e_bond_break
-    a_count = A.count
+    a_ptr = A.ptr
     a_k = A.k
+    a_load = A.load
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     g0 = gravity[0]
@@ -311,9 +370,12 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
     S = np.empty(_LAW_IN)
     O = np.empty(_LAW_OUT)
     SK = np.empty(PAIR_BLOCK, np.int64)  # pair index
+    SQ = np.empty(PAIR_BLOCK, np.int64)  # slot
     SI = np.empty(PAIR_BLOCK, np.int64)  # row (end1)
     # Per-row slip and dashpot energies, summed in the row's order.
-    e_row = np.zeros((2, r1 - r0))
+    for ii in range(r0, r1):
+        e_row[0, ii] = 0.0
+        e_row[1, ii] = 0.0
     ii = r0
     q = 0
     q1 = 0
@@ -337,8 +399,8 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
                 b_torque[i, 0] = 0.0
                 b_torque[i, 1] = 0.0
                 b_torque[i, 2] = 0.0
-                q = c_row_ptr[i]
-                q1 = q + a_count[i]
+                q = a_ptr[i]
+                q1 = a_ptr[i + 1]
                 if q == q1:
                     # Most rows of a loose or falling bed: nothing to list.
                     ii += 1
@@ -360,6 +422,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
                 ii += 1
                 in_row = False
                 continue
+            slot = q
             k = np.uint64(a_k[q])
             q += 1
             j = np.uint32(c_pj[k])
@@ -410,6 +473,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             S[_IMS + nb] = imi + b_inv_mass[j]
             S[_BONDED + nb] = 1.0 if bonded else 0.0
             SK[nb] = k
+            SQ[nb] = slot
             SI[nb] = ii
             nb += 1 if touch else 0
             if not touch and flag != 0:
@@ -421,12 +485,13 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
                 for d in range(3):
                     c_fs[k, d] = 0.0
                 for d in range(8):
-                    c_load[k, d] = 0.0
+                    a_load[slot, d] = 0.0
         # Sweep 2: geometry and the law, in vector instructions.
         _law_sweep(S, O, nb, dt)
         # Sweep 3: the stores, the bonds, end1's share.
         for s in range(nb):
             k = np.uint64(SK[s])
+            sq = SQ[s]
             i = np.uint32(SI[s])
             flag = c_cflag[k]
             if O[_OGAP + s] <= S[_RGAP + s]:
@@ -449,8 +514,8 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             ny = O[_ONY + s]
             nz = O[_ONZ + s]
             ai = O[_OAI + s]
-            e_row[0, i - r0] += e_slip
-            e_row[1, i - r0] += e_dash
+            e_row[0, i] += e_slip
+            e_row[1, i] += e_dash
             if S[_BONDED + s] != 0.0:
                 mi = np.uint32(b_material[i])
                 j = np.uint32(c_pj[k])
@@ -486,14 +551,14 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
             cz = nx * fy - ny * fx
-            c_load[k, 0] = fx
-            c_load[k, 1] = fy
-            c_load[k, 2] = fz
-            c_load[k, 3] = cx
-            c_load[k, 4] = cy
-            c_load[k, 5] = cz
-            c_load[k, 6] = ai
-            c_load[k, 7] = O[_OAJ + s]
+            a_load[sq, 0] = fx
+            a_load[sq, 1] = fy
+            a_load[sq, 2] = fz
+            a_load[sq, 3] = cx
+            a_load[sq, 4] = cy
+            a_load[sq, 5] = cz
+            a_load[sq, 6] = ai
+            a_load[sq, 7] = O[_OAJ + s]
             b_force[i, 0] -= fx
             b_force[i, 1] -= fy
             b_force[i, 2] -= fz
@@ -505,23 +570,25 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1):
             c_nold[k, 2] = nz
             c_cflag[k] = flag | F_NORMAL
     for ii in range(r0, r1):
-        b_e_slip[ii] += e_row[0, ii - r0]
-        b_e_dash[ii] += e_row[1, ii - r0]
+        b_e_slip[ii] += e_row[0, ii]
+        b_e_dash[ii] += e_row[1, ii]
 
 
 @njit(cache=True)
-def _bond_moments(row_ptr, col_ptr, col_idx, bstate, nold, mbt, mbb, i, tx, ty, tz):
-    """Add the bond moments of ball ``i``'s intact bonds to its torque.
+def _bond_moments(A, bstate, nold, mbt, mbb, i, tx, ty, tz):
+    """Add the bond moments of ball ``i``'s intact bonds to its torque (every
+    intact bond is an active candidate).
 
     Mb is the moment on end2: end1 receives -Mb, end2 +Mb.
     """
-    for k in range(row_ptr[i], row_ptr[i + 1]):
+    for s in range(A.ptr[i], A.ptr[i + 1]):
+        k = np.uint64(A.k[s])
         if bstate[k] == BONDED:
             tx -= mbt[k] * nold[k, 0] + mbb[k, 0]
             ty -= mbt[k] * nold[k, 1] + mbb[k, 1]
             tz -= mbt[k] * nold[k, 2] + mbb[k, 2]
-    for q in range(col_ptr[i], col_ptr[i + 1]):
-        k = col_idx[q]
+    for q in range(A.col_ptr[i], A.col_ptr[i + 1]):
+        k = np.uint64(A.k[A.col_idx[q]])
         if bstate[k] == BONDED:
             tx += mbt[k] * nold[k, 0] + mbb[k, 0]
             ty += mbt[k] * nold[k, 1] + mbb[k, 1]
@@ -697,12 +764,11 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     b_pos_build = B.pos_build
     b_e_damp = B.e_damp
     a_offset = A.offset
-    c_row_ptr = C.row_ptr
     c_pi = C.pi
-    c_col_ptr = C.col_ptr
-    c_col_idx = C.col_idx
+    a_col_ptr = A.col_ptr
+    a_col_idx = A.col_idx
+    a_load = A.load
     c_nold = C.nold
-    c_load = C.load
     c_bstate = C.bstate
     c_mbt = C.mbt
     c_mbb = C.mbb
@@ -746,18 +812,17 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
         tx = b_torque[i, 0]
         ty = b_torque[i, 1]
         tz = b_torque[i, 2]
-        for q in range(c_col_ptr[i], c_col_ptr[i + 1]):
-            k = np.uint32(c_col_idx[q])
-            a = c_load[k, 7]
-            fx += c_load[k, 0]
-            fy += c_load[k, 1]
-            fz += c_load[k, 2]
-            tx -= a * c_load[k, 3]
-            ty -= a * c_load[k, 4]
-            tz -= a * c_load[k, 5]
+        for q in range(a_col_ptr[i], a_col_ptr[i + 1]):
+            slot = np.uint32(a_col_idx[q])
+            a = a_load[slot, 7]
+            fx += a_load[slot, 0]
+            fy += a_load[slot, 1]
+            fz += a_load[slot, 2]
+            tx -= a * a_load[slot, 3]
+            ty -= a * a_load[slot, 4]
+            tz -= a * a_load[slot, 5]
         if has_moment:
-            tx, ty, tz = _bond_moments(c_row_ptr, c_col_ptr, c_col_idx, c_bstate, c_nold, c_mbt,
-                                       c_mbb, i, tx, ty, tz)
+            tx, ty, tz = _bond_moments(A, c_bstate, c_nold, c_mbt, c_mbb, i, tx, ty, tz)
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]
@@ -1133,8 +1198,8 @@ def balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts):
     wb = np.zeros(nchunks)
     for i in range(n):
         c = i // CHUNK
-        wp[c] += A.count[i] + 0.1
-        wb[c] += (1.0 + (C.col_ptr[i + 1] - C.col_ptr[i]) / 3.0
+        wp[c] += (A.ptr[i + 1] - A.ptr[i]) + 0.1
+        wb[c] += (1.0 + (A.col_ptr[i + 1] - A.col_ptr[i]) / 3.0
                   + 3.0 * (WC.row_ptr[i + 1] - WC.row_ptr[i]))
     _cut(wp, pair_parts)
     _cut(wb, ball_parts)
@@ -1167,8 +1232,9 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     done between calls can leave them stale, and again whenever some ball has
     moved ``0.45 active_skin`` since: a pair left out is then still more than
     ``0.1 active_skin`` out of reach, far more than the round-off of the test.
-    ``active_skin = inf``, or a loop of fewer than ``ACTIVE_MIN_STEPS`` steps, keeps
-    every candidate.
+    ``active_skin = inf`` keeps every candidate. Even a loop of one step lists them:
+    every listed pair holds a load record, and keeping all of them would cost as
+    much to list (their loads are zeroed) and more in the pair pass.
 
     Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
     2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
@@ -1182,12 +1248,11 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     # serial kernels whenever numba has one thread was measured: faster for a
     # falling 2,500-ball bed, 6 % slower on the settled 10,000-ball B1 bed.)
     serial = B.pos.shape[0] < SERIAL_BELOW
-    if nsteps < ACTIVE_MIN_STEPS:
-        active_skin = math.inf
     refilter2 = (0.45 * active_skin) ** 2
     nparts = max(1, threads)
     pair_parts = np.empty(nparts + 1, np.int64)
     ball_parts = np.empty(nparts + 1, np.int64)
+    e_row = np.empty((2, B.pos.shape[0]))
     pair_parts[0] = ball_parts[0] = 0
     pair_parts[nparts] = ball_parts[nparts] = nchunks
     stale = True
@@ -1200,10 +1265,10 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                 if nparts > 1:
                     balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
         if serial:
-            pair_forces_serial(B, C, A, props, gravity, dt)
+            pair_forces_serial(B, C, A, props, gravity, dt, e_row)
             advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
         else:
-            pair_forces(B, C, A, props, gravity, dt, pair_parts)
+            pair_forces(B, C, A, props, gravity, dt, pair_parts, e_row)
             advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, ball_parts)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:

@@ -15,17 +15,25 @@ from agridem.engine.pbond import BONDED, add_bond_stiffness, bond_energy
 
 
 @njit(cache=True)
-def contact_force_stats(B, C, WC):
-    """(sum of |F| over active contacts, pp contacts, wall contacts)."""
+def contact_force_stats(B, C, A, WC):
+    """(sum of |F| over active contacts, pp contacts, wall contacts).
+
+    The loads are those of ``A``'s slots (:class:`~agridem.engine.arrays.Active`):
+    every contact and bond has one, so the pairs are summed in the same order as
+    over the whole table.
+    """
     total = 0.0
     npp = 0
     npw = 0
     has_bonds = C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
     for k in range(C.pi.shape[0]):
         if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
-            f = C.load[k]
-            total += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
             npp += 1
+    for s in range(A.ptr[A.ptr.shape[0] - 1]):
+        k = A.k[s]
+        if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
+            f = A.load[s]
+            total += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
     for k in range(WC.ball.shape[0]):
         if WC.keep[k] and (WC.cflag[k] & F_ACTIVE):
             f = WC.force[k]
@@ -53,15 +61,16 @@ def unbalanced_stats(B, gravity):
 
 
 @njit(cache=True)
-def applied_force_stats(B, C, WC, gravity):
+def applied_force_stats(B, C, A, WC, gravity):
     """PFC 5 ratio denominators: per-ball applied force A_b (physics.md 5)."""
     n = B.pos.shape[0]
     applied = np.zeros(n)
     g = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
     for i in range(n):
         applied[i] = B.mass[i] * g
-    for k in range(C.pi.shape[0]):
-        f = C.load[k]
+    for s in range(A.ptr[A.ptr.shape[0] - 1]):
+        k = A.k[s]
+        f = A.load[s]
         a = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
         applied[C.pi[k]] += a
         applied[C.pj[k]] += a
@@ -119,7 +128,7 @@ def full_step_energies(B, gravity, dt):
 
 
 @njit(cache=True)
-def timestep_estimate(B, C, WC, Wl, props):
+def timestep_estimate(B, C, A, WC, Wl, props):
     """Per-body, per-axis stiffness bound of physics.md 4.3 (without safety factor).
 
     Linear parts of active contacts plus intact parallel bonds (translational,
@@ -129,7 +138,9 @@ def timestep_estimate(B, C, WC, Wl, props):
     n = B.pos.shape[0]
     kt = np.zeros((n, 3))
     kr = np.zeros((n, 3))
-    for k in range(C.pi.shape[0]):
+    # Every contact is an active slot (the arms are kept with the loads).
+    for s in range(A.ptr[A.ptr.shape[0] - 1]):
+        k = A.k[s]
         if not (C.cflag[k] & F_ACTIVE):
             continue
         i = C.pi[k]
@@ -142,8 +153,8 @@ def timestep_estimate(B, C, WC, Wl, props):
             t = kn * nd2 + ks * (1.0 - nd2)
             kt[i, d] += t
             kt[j, d] += t
-            kr[i, d] += ks * C.load[k, 6] ** 2 * (1.0 - nd2)
-            kr[j, d] += ks * C.load[k, 7] ** 2 * (1.0 - nd2)
+            kr[i, d] += ks * A.load[s, 6] ** 2 * (1.0 - nd2)
+            kr[j, d] += ks * A.load[s, 7] ** 2 * (1.0 - nd2)
     for k in range(WC.ball.shape[0]):
         if not (WC.keep[k] and (WC.cflag[k] & F_ACTIVE)):
             continue

@@ -16,18 +16,22 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from agridem.engine.arrays import Balls, Pairs, WallContacts, Walls
+from agridem.engine.arrays import Active, Balls, Pairs, WallContacts, Walls
 from agridem.engine.geometry import TRIANGLE, piece_contact, piece_row
+from agridem.engine.kernels import end2_index
 from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION
 
 # Rows per parallel task: the row kernels take whole tables as arguments, and
 # passing those per row would cost more than the work.
 ROWS = 256
-# Candidates per ball kept by the counting pass (a row holds only the pairs i < j:
-# in B1's settled bed, skin a quarter diameter, the longest has 10; wall rows have
-# a few): when no row is longer, the rows are copied from this scratch instead of
-# searching a second time.
-ROW_CAP = 12
+# Candidates per ball kept by the counting pass: rows no longer than this are copied
+# from the scratch instead of searching a second time. A row holds only the pairs
+# i < j: in B1's settled bed, skin a quarter diameter, 3 on average and at most 10,
+# so the few longer rows are searched again and the scratch stays small (it is the
+# largest array of a build).
+ROW_CAP = 6
+# The same for the ball-wall rows: a few pieces each, a dozen or so next to a mesh.
+WALL_ROW_CAP = 12
 
 
 @njit(cache=True)
@@ -64,7 +68,7 @@ def bin_balls(pos, lo, cs, dims):
     n = pos.shape[0]
     ncell = dims[0] * dims[1] * dims[2]
     cell_start = np.zeros(ncell + 1, np.int64)
-    cell = np.empty(n, np.int64)
+    cell = np.empty(n, np.int32)
     for i in range(n):
         cx, cy, cz = _cell_of(pos[i, 0], pos[i, 1], pos[i, 2], lo, cs, dims)
         c = (cz * dims[1] + cy) * dims[0] + cx
@@ -73,7 +77,7 @@ def bin_balls(pos, lo, cs, dims):
     for c in range(ncell):
         cell_start[c + 1] += cell_start[c]
     fill = cell_start[:-1].copy()
-    order = np.empty(n, np.int64)
+    order = np.empty(n, np.int32)
     for i in range(n):
         c = cell[i]
         order[fill[c]] = i
@@ -104,24 +108,26 @@ def _sort_row(a, lo, hi):
 
 @njit(cache=True, parallel=True)
 def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old_row_ptr,
-               old_pj, old_bstate, row_ptr, pj, scratch):
-    """Count (``pj`` empty; the first ``ROW_CAP`` of each row go to ``scratch``) or
-    fill (``row_ptr`` given) the candidate rows."""
+               old_pj, old_bstate, row_ptr, pj, scratch, counts):
+    """Count into ``counts`` (``pj`` empty; the first ``ROW_CAP`` of each row go to
+    ``scratch``) or fill (``row_ptr`` given: rows that fit are copied from
+    ``scratch``, the others searched again) the candidate rows."""
     n = pos.shape[0]
-    counts = np.zeros(n, np.int64)
     for c in prange((n + ROWS - 1) // ROWS):
         _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin,
                          old_row_ptr, old_pj, old_bstate, row_ptr, pj, scratch, c * ROWS,
                          min(n, (c + 1) * ROWS), counts)
-    return counts
 
 
 @njit(cache=True)
 def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin,
                      old_row_ptr, old_pj, old_bstate, row_ptr, pj, scratch, r0, r1, counts):
+    fill = pj.shape[0] > 0
+    has_bonds = old_bstate.shape[0] == old_pj.shape[0] and old_pj.shape[0] > 0
     for i in range(r0, r1):
-        fill = pj.shape[0] > 0
-        has_bonds = old_bstate.shape[0] == old_pj.shape[0] and old_pj.shape[0] > 0
+        if fill and counts[i] <= ROW_CAP:
+            _row_from_scratch(scratch, row_ptr, pj, i)
+            continue
         xi = pos[i, 0]
         yi = pos[i, 1]
         zi = pos[i, 2]
@@ -169,10 +175,15 @@ def _rows_from_scratch(scratch, row_ptr, out):
     n = row_ptr.shape[0] - 1
     for c in prange((n + ROWS - 1) // ROWS):
         for i in range(c * ROWS, min(n, (c + 1) * ROWS)):
-            b = row_ptr[i]
-            for q in range(row_ptr[i + 1] - b):
-                out[b + q] = scratch[i, q]
-            _sort_row(out, b, row_ptr[i + 1])
+            _row_from_scratch(scratch, row_ptr, out, i)
+
+
+@njit(cache=True, inline="always")
+def _row_from_scratch(scratch, row_ptr, out, i):
+    b = row_ptr[i]
+    for q in range(row_ptr[i + 1] - b):
+        out[b + q] = scratch[i, q]
+    _sort_row(out, b, row_ptr[i + 1])
 
 
 @njit(cache=True, parallel=True)
@@ -306,31 +317,65 @@ def _copy_row(dst, b, src, a):
 
 
 @njit(cache=True)
-def _reverse_index(pj, n):
-    m = pj.shape[0]
-    col_ptr = np.zeros(n + 1, np.int64)
-    for k in range(m):
-        col_ptr[pj[k] + 1] += 1
+def carry_active(A, row_ptr, src):
+    """Renumber the active slots for a new pair table, in place: a slot whose pair
+    left the list is dropped (it carried no load: contacts and bonds stay
+    candidates), the others keep their loads and order. ``src[k]`` is the old index
+    of new pair ``k``; both tables and the slots are sorted by (i, j), so each row
+    is a two-pointer merge."""
+    n = row_ptr.shape[0] - 1
+    w = 0
     for i in range(n):
-        col_ptr[i + 1] += col_ptr[i]
-    fill = col_ptr[:-1].copy()
-    col_idx = np.empty(m, np.int32)
-    for k in range(m):
-        j = pj[k]
-        col_idx[fill[j]] = k
-        fill[j] += 1
-    return col_ptr, col_idx
+        s0 = A.ptr[i]
+        s1 = A.ptr[i + 1]
+        A.ptr[i] = w
+        k = row_ptr[i]
+        k1 = row_ptr[i + 1]
+        for s in range(s0, s1):
+            a = A.k[s]
+            while k < k1 and src[k] < a:
+                k += 1
+            if k < k1 and src[k] == a:
+                A.k[w] = k
+                for d in range(8):
+                    A.load[w, d] = A.load[s, d]
+                w += 1
+    A.ptr[n] = w
+
+
+def active_from_loads(pairs: Pairs, load: np.ndarray) -> Active:
+    """An active list for a table that has none yet (a restart, a renumbering): its
+    slots are the pairs flagged in contact, bonded or with a load (``load``: one
+    record per pair), which keep their loads. The next cycle loop lists the active
+    candidates afresh; until then the monitors read these loads."""
+    from agridem.engine.arrays import empty_active
+
+    n = pairs.row_ptr.shape[0] - 1
+    m = pairs.pj.shape[0]
+    A = empty_active(n, m + m // 4)
+    held = np.any(load != 0.0, axis=1) | (pairs.cflag != 0)
+    if pairs.bstate.shape[0] == m:
+        held |= pairs.bstate == BONDED
+    slots = np.flatnonzero(held)
+    A.ptr[:] = np.searchsorted(slots, pairs.row_ptr)
+    A.k[:len(slots)] = slots
+    A.load[:len(slots)] = load[slots]
+    end2_index(pairs.pj, A)
+    return A
 
 
 # History fields of the pair table, carried from the old table by ``_match_pairs``'s
-# source index (the rest, row_ptr, pi, pj, col_ptr, col_idx, is rebuilt).
-_HISTORY = ("fs", "fn", "nold", "cflag", "load")
+# source index (the rest, row_ptr, pi, pj, is rebuilt).
+_HISTORY = ("fs", "fn", "nold", "cflag")
 _BOND_HISTORY = ("bstate", "fbn", "fbs", "mbt", "mbb", "e_bond_break")
 
 
-def build_pairs(B: Balls, old: Pairs | dict, margin: float,
-                bonds: bool) -> tuple[Pairs, np.ndarray]:
+def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
+                active: Active | None = None) -> tuple[Pairs, np.ndarray]:
     """New candidate pair table with history carried over from ``old``.
+
+    ``active``, the active list of ``old`` (or None), is carried to the new table in
+    place (:func:`carry_active`), with the loads of its slots.
 
     ``old`` may be the table's fields as a dict (``Pairs._asdict()``, nothing else
     holding them): the dict is then emptied field by field as the new table is
@@ -358,28 +403,34 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float,
     cell_start, order = bin_balls(B.pos, lo, cs, dims)
     spos = B.pos[order]
     srad = B.radius[order]
-    row_ptr = np.zeros(n + 1, np.int64)
     scratch = np.empty((n, ROW_CAP), np.int32)
+    counts = np.empty(n, np.int32)
     old_rows = (old["row_ptr"], old["pj"], old["bstate"])
-    counts = _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin,
-                        *old_rows, row_ptr, np.zeros(0, np.int32), scratch)
-    row_ptr[1:] = np.cumsum(counts)
+    _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, *old_rows,
+               np.zeros(0, np.int64), np.zeros(0, np.int32), scratch, counts)
+    row_ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, dtype=np.int64, out=row_ptr[1:])
     m = int(row_ptr[-1])
-    pj = np.empty(m, np.int32)
     if counts.max() <= ROW_CAP:
+        del spos, srad, order, cell_start  # the search is over: free them first
+        pj = np.empty(m, np.int32)
         _rows_from_scratch(scratch, row_ptr, pj)
     else:
+        pj = np.empty(m, np.int32)
         _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin,
-                   *old_rows, row_ptr, pj, scratch)
-    del scratch, spos, srad, order, cell_start, counts, old_rows
+                   *old_rows, row_ptr, pj, scratch, counts)
+        del spos, srad, order, cell_start
+    del scratch, counts, old_rows
     pi = np.empty(m, np.int32)
     src = np.empty(m, np.int32)
     _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj, pi,
                  src, dropped)
-    for name in ("row_ptr", "pj", "pi", "col_ptr", "col_idx"):
+    if active is not None and active.ptr.shape[0] == n + 1:
+        carry_active(active, row_ptr, src)
+        end2_index(pj, active)
+    for name in ("row_ptr", "pj"):
         del old[name]
-    col_ptr, col_idx = _reverse_index(pj, n)
-    new = {"row_ptr": row_ptr, "pi": pi, "pj": pj, "col_ptr": col_ptr, "col_idx": col_idx}
+    new = {"row_ptr": row_ptr, "pi": pi, "pj": pj}
     for name in _HISTORY + _BOND_HISTORY:
         field = old.pop(name)
         if name in _HISTORY or bonds:
@@ -447,7 +498,7 @@ def _facet_grid(Wl, reach, cs):
 
 @njit(cache=True, parallel=True)
 def _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch):
-    """Count (``piece`` empty; first ``ROW_CAP`` to ``scratch``) or fill the rows.
+    """Count (``piece`` empty; first ``WALL_ROW_CAP`` to ``scratch``) or fill the rows.
 
     ``analytic`` lists the pieces that are not triangles (every ball tests them);
     triangles come from the facet grid.
@@ -478,7 +529,7 @@ def _wall_rows_range(B, Wl, margin, analytic, lo, cs, dims, start, items, row_pt
             if ok and gap < margin:
                 if fill:
                     piece[base + cnt] = p
-                elif cnt < ROW_CAP:
+                elif cnt < WALL_ROW_CAP:
                     scratch[i, cnt] = p
                 cnt += 1
         if has_tri:
@@ -494,7 +545,7 @@ def _wall_rows_range(B, Wl, margin, analytic, lo, cs, dims, start, items, row_pt
                     if ok and gap < margin:
                         if fill:
                             piece[base + cnt] = p
-                        elif cnt < ROW_CAP:
+                        elif cnt < WALL_ROW_CAP:
                             scratch[i, cnt] = p
                         cnt += 1
         if fill:
@@ -567,13 +618,13 @@ def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,
         cs *= 2.0
         lo, dims, start, items = _facet_grid(Wl, reach, cs)
     row_ptr = np.zeros(n + 1, np.int64)
-    scratch = np.empty((n, ROW_CAP), np.int32)
+    scratch = np.empty((n, WALL_ROW_CAP), np.int32)
     analytic = np.flatnonzero(Wl.ptype != TRIANGLE)
     counts = _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr,
                         np.zeros(0, np.int32), scratch)
     row_ptr[1:] = np.cumsum(counts)
     piece = np.empty(int(row_ptr[-1]), np.int32)
-    if counts.max() <= ROW_CAP:
+    if counts.max() <= WALL_ROW_CAP:
         _rows_from_scratch(scratch, row_ptr, piece)
     else:
         _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch)

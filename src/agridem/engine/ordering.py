@@ -46,16 +46,18 @@ def _csr(rows: np.ndarray, n: int) -> np.ndarray:
 
 
 def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
-                  order: np.ndarray) -> tuple[A.Balls, A.Pairs, A.WallContacts]:
+                  order: np.ndarray, active: A.Active | None = None
+                  ) -> tuple[A.Balls, A.Pairs, A.WallContacts, A.Active]:
     """Renumber the balls so that new ball ``k`` is old ball ``order[k]``.
 
     Contact history is kept exactly. A pair whose ends change places (end1 must
     stay the lower number) has its end-dependent state mirrored: the shear
     force, normal, force on end2 and bond shear force and bending moment change
     sign, the arms swap, the twisting moment (about the flipped normal) and the
-    normal forces stay.
+    normal forces stay. The pairs' loads (``active``'s slots) are carried the same
+    way, into a new active list.
     """
-    from agridem.engine.neighbor import _reverse_index
+    from agridem.engine.neighbor import active_from_loads
 
     n = len(order)
     new_id = np.empty(n, np.int64)
@@ -72,24 +74,22 @@ def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
     fields = pairs._asdict()
     fields["fs"] = np.where(s, -pairs.fs, pairs.fs)
     fields["nold"] = np.where(s, -pairs.nold, pairs.nold)
-    load = pairs.load.copy()
+    load = A.pair_loads(pairs, active)
     load[swap, 0:3] *= -1.0
-    load[swap, 6], load[swap, 7] = pairs.load[swap, 7], pairs.load[swap, 6]
-    fields["load"] = load
+    load[swap, 6], load[swap, 7] = load[swap, 7], load[swap, 6]
     if len(pairs.bstate) == len(pairs.pi):
         fields["fbs"] = np.where(s, -pairs.fbs, pairs.fbs)
         fields["mbb"] = np.where(s, -pairs.mbb, pairs.mbb)
-    skip = {"row_ptr", "col_ptr", "col_idx", "pi", "pj"}
+    skip = {"row_ptr", "pi", "pj"}
     per_pair = {k: (v[perm] if len(v) == len(pairs.pi) else v) for k, v in fields.items()
                 if k not in skip}
     pi = lo[perm].astype(np.int32)
     pj = hi[perm].astype(np.int32)
-    col_ptr, col_idx = _reverse_index(pj, n)
-    p = A.Pairs(row_ptr=_csr(pi, n), pi=pi, pj=pj, col_ptr=col_ptr, col_idx=col_idx, **per_pair)
+    p = A.Pairs(row_ptr=_csr(pi, n), pi=pi, pj=pj, **per_pair)
 
     wb = new_id[wall_contacts.ball]
     wperm = np.lexsort((wall_contacts.piece, wb))
     wf = {k: v[wperm] for k, v in wall_contacts._asdict().items() if k != "row_ptr"}
     wf["ball"] = wb[wperm].astype(np.int32)
     w = A.WallContacts(row_ptr=_csr(wf["ball"], n), **wf)
-    return b, p, w
+    return b, p, w, active_from_loads(p, load[perm])

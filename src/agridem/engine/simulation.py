@@ -176,9 +176,8 @@ class Simulation:
         ``0.45 active_skin``, the candidates more than ``active_skin`` out of reach
         (and not in contact, not bonded) are left out of the pair pass; it would
         only have tested their distance. Results do not depend on it (bitwise);
-        the speed does. ``inf`` (or anything >= ``skin``) keeps every candidate, and so
-        do cycle loops shorter than 8 steps (a callback every step, say), where listing
-        would cost more than it saves.
+        the speed does, and the memory: only listed pairs hold a load record.
+        ``inf`` (or anything >= ``skin``) keeps every candidate.
     convention : stiffness inheritance, ``"harmonic"`` (the paper's Table 7) or
         ``"pfc-series"`` (PFC per-ball surface properties).
     density_scale : global inertial mass factor (quasi-static work only, 4.4).
@@ -414,6 +413,7 @@ class Simulation:
         # History of contacts that touch removed balls is dropped; renumbering
         # invalidates all pair keys, so contacts restart from the current overlaps.
         self.pairs = A.empty_pairs(self.n_balls, 0, self.uses_bonds)
+        self._active = None
         self.wall_contacts = A.empty_wall_contacts(self.n_balls, 0)
         self._needs_build = True
 
@@ -435,8 +435,8 @@ class Simulation:
         if not size > 0:
             raise ConfigError(f"cell = {cell} must be > 0 m")
         order = morton_order(self.balls.pos, size)
-        self.balls, self.pairs, self.wall_contacts = permute_state(
-            self.balls, self.pairs, self.wall_contacts, order)
+        self.balls, self.pairs, self.wall_contacts, self._active = permute_state(
+            self.balls, self.pairs, self.wall_contacts, order, self._active)
         return order
 
     def fix(self, ids, translation=True, rotation=True) -> None:
@@ -593,16 +593,20 @@ class Simulation:
                 fbs=np.zeros((len(self.pairs.pi), 3)), mbt=np.zeros(len(self.pairs.pi)),
                 mbb=np.zeros((len(self.pairs.pi), 3)), e_bond_break=np.zeros(len(self.pairs.pi)))
         margin = self._margin()
+        if self._active is not None:
+            self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj))
         # The old table goes in as a dict that the build empties field by field, and
         # nothing else holds it meanwhile: the old and new tables never coexist whole.
         old_pairs, self.pairs = self.pairs._asdict(), None
         try:
-            pairs, dropped = build_pairs(self.balls, old_pairs, margin, self.uses_bonds)
+            pairs, dropped = build_pairs(self.balls, old_pairs, margin, self.uses_bonds,
+                                         self._active)
         except BaseException as exc:
             if len(old_pairs) == len(A.Pairs._fields):  # nothing consumed yet
                 self.pairs = A.Pairs(**old_pairs)
                 raise
             self.pairs = A.empty_pairs(self.n_balls, 0, self.uses_bonds)
+            self._active = None
             self._needs_build = True
             raise SimulationError(
                 f"a neighbour build was interrupted at step {self.step} after it had started "
@@ -641,8 +645,8 @@ class Simulation:
         """Stiffness-based stable timestep (without the safety factor)."""
         if self._needs_build:
             self._build()
-        est = M.timestep_estimate(self.balls, self.pairs, self.wall_contacts, self.walls,
-                                  self.props)
+        est = M.timestep_estimate(self.balls, self.pairs, self._loads(), self.wall_contacts,
+                                  self.walls, self.props)
         if not np.isfinite(est):
             kmax = float(max(self.props[:, :, P_KN].max(), self.props[:, :, P_KS].max(), 1e-30))
             if self.uses_bonds:
@@ -802,8 +806,22 @@ class Simulation:
         return float(ke_t + ke_r)
 
     # ------------------------------------------------------------------ monitors
+    def _loads(self) -> A.Active:
+        """The active list that holds the pairs' loads of the last step (an empty one
+        before the first cycle)."""
+        if self._active is None or self._active.ptr.shape[0] != self.n_balls + 1:
+            return A.empty_active(self.n_balls, 0)
+        return self._active
+
+    def pair_loads(self) -> np.ndarray:
+        """(m, 8) load record of every candidate pair at the last step (``pairs``'s
+        order): force on end2 (0:3), n x force (3:6), arms from the centres of end1
+        and end2 to the contact point (6:8); zero for a pair not in contact."""
+        return A.pair_loads(self.pairs, self._loads())
+
     def _contact_force_mean(self) -> tuple[float, int, int]:
-        total, npp, npw = M.contact_force_stats(self.balls, self.pairs, self.wall_contacts)
+        total, npp, npw = M.contact_force_stats(self.balls, self.pairs, self._loads(),
+                                                self.wall_contacts)
         return total / max(npp + npw, 1), npp, npw
 
     def unbalanced_ratio(self, kind: str = "mean") -> float:
@@ -821,8 +839,8 @@ class Simulation:
             num = s / max(nfree, 1) if kind == "mean" else mx
             return num / fmean
         if kind in ("average", "maximum", "local"):
-            applied = M.applied_force_stats(self.balls, self.pairs, self.wall_contacts,
-                                            self.gravity)
+            applied = M.applied_force_stats(self.balls, self.pairs, self._loads(),
+                                            self.wall_contacts, self.gravity)
             free = (self.balls.fixed & 7) != 7
             u = np.linalg.norm(self.balls.force, axis=1)[free]
             a = applied[free]
@@ -841,7 +859,8 @@ class Simulation:
 
     def contact_counts(self) -> tuple[int, int]:
         """(active ball-ball contacts, active ball-wall contacts)."""
-        _, npp, npw = M.contact_force_stats(self.balls, self.pairs, self.wall_contacts)
+        _, npp, npw = M.contact_force_stats(self.balls, self.pairs, self._loads(),
+                                            self.wall_contacts)
         return int(npp), int(npw)
 
     # ------------------------------------------------------------------ bonds

@@ -21,12 +21,15 @@ import numpy as np
 from agridem._version import __version__
 from agridem.engine import arrays as A
 from agridem.engine.materials import Material
+from agridem.engine.neighbor import active_from_loads
 from agridem.engine.walls import Wall, WallSpec
 from agridem.errors import ConfigError
 
 # 2: ball-ball pairs keep one load record (force, n x force, arms)
 # 3: slip and dashpot energies of ball-ball contacts are kept per ball (end1), not per pair
-FORMAT_VERSION = 3
+# 4: no end2 index (``pairs.col_ptr``, ``pairs.col_idx``): it is rebuilt with the active
+#    list, which keeps the loads; ``pairs.load`` holds them one record per pair
+FORMAT_VERSION = 4
 MAGIC = "agridem-checkpoint"
 
 _CONTAINERS = (("balls", A.Balls), ("pairs", A.Pairs), ("wallc", A.WallContacts),
@@ -42,6 +45,7 @@ def save_checkpoint(sim, path) -> None:
         obj = getattr(sim, _ATTR[prefix])
         for name in cls._fields:
             arrays[f"{prefix}.{name}"] = getattr(obj, name)
+    arrays["pairs.load"] = sim.pair_loads()
     for k, spec in enumerate(sim.wall_specs):
         for field in ("piece_types", "geometry", "vertex_ids", "key_points", "center",
                       "mesh_vertices", "mesh_triangles"):
@@ -91,7 +95,7 @@ def _upgrade_pairs_v2(arrays: dict) -> None:
     for name in ("e_slip", "e_dash"):
         arrays[f"balls.{name}"] = np.bincount(pi, weights=arrays.pop(f"pairs.{name}"),
                                               minlength=n)
-    arrays["pairs.col_idx"] = arrays["pairs.col_idx"].astype(np.int32)
+
 
 
 def load_checkpoint(path):
@@ -126,6 +130,7 @@ def load_checkpoint(path):
         for prefix, cls in _CONTAINERS:
             setattr(sim, _ATTR[prefix],
                     cls(*[arrays[f"{prefix}.{name}"].copy() for name in cls._fields]))
+        sim._active = active_from_loads(sim.pairs, arrays["pairs.load"])
         for k, w in enumerate(meta["walls"]):
             get = lambda f: data[f"spec{k}.{f}"].copy() if f"spec{k}.{f}" in data else None  # noqa: E731
             spec = WallSpec(w["name"], get("piece_types"), get("geometry"), get("vertex_ids"),

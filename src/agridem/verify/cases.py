@@ -475,7 +475,7 @@ def case_newton_third_law() -> list[CaseResult]:
     # Scale of the moments: every contact force times the size of the box.
     from agridem.engine import monitors as M
 
-    fsum, npp, npw = M.contact_force_stats(b, sim.pairs, sim.wall_contacts)
+    fsum, npp, npw = M.contact_force_stats(b, sim.pairs, sim._loads(), sim.wall_contacts)
     size = float(np.abs(x_n).max() + R)
     # Pair forces are added to both balls with opposite signs from one stored value, so
     # the sum cancels to rounding: 1e-12 relative to the sum of contact force magnitudes.
