@@ -133,7 +133,8 @@ def test_an_interrupted_build_keeps_the_table_or_says_it_is_lost(monkeypatch):
 
 
 def _every_candidate(monkeypatch):
-    monkeypatch.setattr(Simulation, "_active_skin", lambda self: math.inf)
+    monkeypatch.setattr(Simulation, "_active_skin_range",
+                        lambda self: np.array([math.inf, math.inf, math.inf]))
 
 
 def _bed(kind):
@@ -263,3 +264,18 @@ def test_the_gather_by_slots_sums_every_pair_load():
     np.testing.assert_allclose(b.force, expected + walls, rtol=0, atol=1e-12 * scale)
     a = sim._active
     assert a.ptr[-1] < 0.5 * len(c.pj)  # a landing bed: most candidates are not listed
+
+
+def test_the_active_skin_follows_the_motion():
+    """A settling bed shrinks the active skin towards its least value (fewer listed pairs);
+    a fixed one stays; neither changes a bit of the run."""
+    adaptive = build_b1(2500)
+    fixed = build_b1(2500)
+    fixed.active_skin = 0.1 * fixed.skin
+    for sim in (adaptive, fixed):
+        sim.run(20000)  # lands and settles
+    assert 0.02 * adaptive.skin <= adaptive._askin[0] < 0.05 * adaptive.skin
+    assert fixed._askin[0] == 0.1 * fixed.skin
+    assert adaptive._active.ptr[-1] < fixed._active.ptr[-1]
+    for x, y in zip(_state(adaptive), _state(fixed)):
+        np.testing.assert_array_equal(x, y)

@@ -79,6 +79,10 @@ from agridem.engine.pbond import BONDED, bond_law, bond_props
 # the thread count, so results stay bitwise reproducible.
 FAST = {"contract", "arcp"}
 SERIAL_BELOW = 500  # balls; smaller models run the cycle on one thread
+# The active skin adapts (:func:`run_cycles`): it grows when the active list lasted
+# fewer steps than this, and shrinks when it lasted this many.
+ACTIVE_GROW_BELOW = 8
+ACTIVE_SHRINK_AFTER = 32
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
 
@@ -1248,7 +1252,9 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     # serial kernels whenever numba has one thread was measured: faster for a
     # falling 2,500-ball bed, 6 % slower on the settled 10,000-ball B1 bed.)
     serial = B.pos.shape[0] < SERIAL_BELOW
-    refilter2 = (0.45 * active_skin) ** 2
+    skin2 = active_skin[0]
+    refilter2 = (0.45 * skin2) ** 2
+    since = 0
     nparts = max(1, threads)
     pair_parts = np.empty(nparts + 1, np.int64)
     ball_parts = np.empty(nparts + 1, np.int64)
@@ -1258,10 +1264,12 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     stale = True
     for s in range(nsteps):
         if stale:
+            refilter2 = (0.45 * skin2) ** 2
+            since = 0
             if serial:
-                filter_active_serial(B, C, A, props, active_skin)
+                filter_active_serial(B, C, A, props, skin2)
             else:
-                filter_active(B, C, A, props, active_skin)
+                filter_active(B, C, A, props, skin2)
                 if nparts > 1:
                     balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
         if serial:
@@ -1288,7 +1296,17 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
         dmax = math.sqrt(dmax2)
         if 2.0 * dmax > skin or dmax + wall_disp[0] > skin:
             return s + 1, 1
+        since += 1
         stale = amax2 > refilter2
+        # The active skin follows the motion: a list that lasts only a few steps grows
+        # it, one that outlasts many shrinks it (fewer listed pairs). Results do not
+        # depend on it; active_skin[1:3] bound it (equal: a fixed active skin).
+        if stale and since < ACTIVE_GROW_BELOW:
+            skin2 = min(skin2 * 1.25, active_skin[2])
+        elif since >= ACTIVE_SHRINK_AFTER and skin2 > active_skin[1]:
+            skin2 = max(skin2 * 0.8, active_skin[1])
+            stale = True
+        active_skin[0] = skin2
     return nsteps, 0
 
 

@@ -171,13 +171,16 @@ class Simulation:
     dt : fixed timestep (s); ``None`` for the automatic critical timestep
         (physics.md 4.3) times ``safety_factor``, refreshed every ``dt_interval`` steps.
     skin : Verlet skin (m); default 0.2 x the mean ball radius at the first build.
-    active_skin : skin of the second, per-step level of the Verlet list (m);
-        default ``0.1 skin``. Each cycle loop, and again whenever some ball has moved
-        ``0.45 active_skin``, the candidates more than ``active_skin`` out of reach
-        (and not in contact, not bonded) are left out of the pair pass; it would
-        only have tested their distance. Results do not depend on it (bitwise);
-        the speed does, and the memory: only listed pairs hold a load record.
-        ``inf`` (or anything >= ``skin``) keeps every candidate.
+    active_skin : skin of the second, per-step level of the Verlet list (m).
+        Each cycle loop, and again whenever some ball has moved ``0.45 active_skin``,
+        the candidates more than ``active_skin`` out of reach (and not in contact,
+        not bonded) are left out of the pair pass; it would only have tested their
+        distance. Results do not depend on it (bitwise); the speed does, and the
+        memory: only listed pairs hold a load record. Default ``None``: it starts at
+        ``0.1 skin`` and follows the motion within ``0.02-0.1 skin``, smaller when
+        the list lasts 32 steps, larger again when it lasts fewer than 8 (a settled
+        bed then lists fewer pairs). A value fixes it; ``inf`` (or anything
+        >= ``skin``) keeps every candidate.
     convention : stiffness inheritance, ``"harmonic"`` (the paper's Table 7) or
         ``"pfc-series"`` (PFC per-ball surface properties).
     density_scale : global inertial mass factor (quasi-static work only, 4.4).
@@ -580,9 +583,28 @@ class Simulation:
         return self.skin + rg
 
     def _active_skin(self) -> float:
-        s2 = self.skin * 0.1 if self.active_skin is None else float(self.active_skin)
-        # Below 1e-4 of the skin the float32 offsets (1e-7 of it) would eat the margin.
-        return math.inf if s2 >= self.skin else max(s2, 1e-4 * self.skin)
+        """The active skin the next cycle loop starts from."""
+        return float(self._active_skin_range()[0])
+
+    def _active_skin_range(self) -> np.ndarray:
+        """[current, least, most] active skin: a fixed ``active_skin`` pins all three;
+        by default it starts at 0.1 skin and adapts within 0.02-0.1 skin
+        (:func:`~agridem.engine.kernels.run_cycles`). Larger ones were measured
+        slower for a falling bed (B1, 160,000 balls: 27-28 s -> 31-32 s), no faster
+        for the ring shear test."""
+        def clamp(s2: float) -> float:
+            # Below 1e-4 of the skin the float32 offsets (1e-7 of it) would eat the margin.
+            return math.inf if s2 >= self.skin else max(s2, 1e-4 * self.skin)
+
+        if self.active_skin is not None:
+            a = clamp(float(self.active_skin))
+            self._askin = np.array([a, a, a])
+            return self._askin
+        lo, hi = clamp(0.02 * self.skin), clamp(0.1 * self.skin)
+        now = getattr(self, "_askin", None)
+        start = 0.1 * self.skin if now is None or now[1] != lo or now[2] != hi else now[0]
+        self._askin = np.array([min(max(start, lo), hi), lo, hi])
+        return self._askin
 
     def _build(self) -> None:
         if self.skin is None:
@@ -714,7 +736,8 @@ class Simulation:
                 self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj))
                 done, status = run_cycles(self.balls, self.pairs, self._active,
                                           self.wall_contacts, self.walls, self.props,
-                                          self.gravity, self.dt, self.skin, self._active_skin(),
+                                          self.gravity, self.dt, self.skin,
+                                          self._active_skin_range(),
                                           1 if first else stop - self.step, self._chunk,
                                           self._wall_disp, numba.get_num_threads())
                 self.step += done
