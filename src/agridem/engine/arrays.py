@@ -84,15 +84,15 @@ class Active(NamedTuple):
     """
 
     count: np.ndarray  # (n,) int32 active candidates of row i (the filter's count)
-    cand: np.ndarray  # (>= m,) int32 the filter's scratch: row i's from row_ptr[i] on
-    ptr: np.ndarray  # (n+1,) int64 row i's slots
+    keep: np.ndarray  # (>= m,) uint8 the filter's verdict on every candidate
+    ptr: np.ndarray  # (n+1,) int32 row i's slots
     k: np.ndarray  # (>= m,) int32 pair index of each slot
     # The slot's load of the last step as one record (the gather of the per-ball
     # pass then reads one cache line per slot): force on end2 F (0:3),
     # c = n x F (3:6), arms a1, a2 from the centres to the contact point (6:8).
     # End1 receives -F and torque -a1 c, end2 +F and -a2 c (plus bond moments).
     load: np.ndarray  # (>= m, 8)
-    col_ptr: np.ndarray  # (n+1,) int64
+    col_ptr: np.ndarray  # (n+1,) int32
     col_idx: np.ndarray  # (>= m,) int32 slots, by end2
     offset: np.ndarray  # (n, 3) float32 p - p_build at the last filter
 
@@ -168,8 +168,8 @@ def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
 
 def empty_active(n: int, m: int) -> Active:
     """An active list of ``n`` rows with room for ``m`` candidates and no slot in use."""
-    return Active(np.zeros(n, np.int32), np.zeros(m, np.int32), np.zeros(n + 1, np.int64),
-                  np.zeros(m, np.int32), np.zeros((m, 8)), np.zeros(n + 1, np.int64),
+    return Active(np.zeros(n, np.int32), np.zeros(m, np.uint8), np.zeros(n + 1, np.int32),
+                  np.zeros(m, np.int32), np.zeros((m, 8)), np.zeros(n + 1, np.int32),
                   np.zeros(m, np.int32), np.zeros((n, 3), np.float32))
 
 

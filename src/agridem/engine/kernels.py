@@ -160,7 +160,7 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
     c_cflag = C.cflag
     c_bstate = C.bstate
     a_count = A.count
-    a_cand = A.cand
+    a_keep = A.keep
     a_offset = A.offset
     has_bonds = c_bstate.shape[0] == c_pj.shape[0] and c_pj.shape[0] > 0
     keep_all = math.isinf(active_skin)
@@ -188,8 +188,7 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
                     dz = b_pos[j, 2] - zi
                     near = reach + active_skin
                     keep = dx * dx + dy * dy + dz * dz <= near * near
-            # Written whatever keep says, and counted only when kept: no branch on it.
-            a_cand[base + cnt] = kk
+            a_keep[k] = 1 if keep else 0
             cnt += 1 if keep else 0
         a_count[i] = cnt
 
@@ -204,25 +203,25 @@ def _slot_starts(A, n):
 
 @njit(cache=True)
 def _fill_slots(C, A, r0, r1):
-    """Rows ``r0:r1`` of the filter's scratch into their slots. A slot's load is
-    zeroed unless its pair is flagged in contact: the pair pass then writes it
-    (the law's result, or zero as the contact opens), so every gathered load is
-    of this step."""
+    """Rows ``r0:r1``'s kept candidates into their slots. A slot's load is zeroed
+    unless its pair is flagged in contact: the pair pass then writes it (the law's
+    result, or zero as the contact opens), so every gathered load is of this step."""
     c_row_ptr = C.row_ptr
     c_cflag = C.cflag
-    a_cand = A.cand
+    a_keep = A.keep
     a_ptr = A.ptr
     a_k = A.k
     a_load = A.load
     for i in range(r0, r1):
-        base = c_row_ptr[i]
-        s0 = a_ptr[i]
-        for t in range(a_ptr[i + 1] - s0):
-            k = a_cand[base + t]
-            a_k[s0 + t] = k
-            if c_cflag[np.uint64(k)] == 0:
-                for d in range(8):
-                    a_load[s0 + t, d] = 0.0
+        s = a_ptr[i]
+        for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
+            k = np.uint64(kk)
+            if a_keep[k] != 0:
+                a_k[s] = kk
+                if c_cflag[k] == 0:
+                    for d in range(8):
+                        a_load[s, d] = 0.0
+                s += 1
 
 
 @njit(cache=True)
