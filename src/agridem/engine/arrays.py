@@ -75,15 +75,15 @@ class Active(NamedTuple):
     slots of ball ``j`` as end2 are ``col_idx[col_ptr[j]:col_ptr[j + 1]]``, in
     ascending pair order, so forces are gathered in a fixed order whatever the
     thread count. Only contacts and bonds carry a load, and every one of them is
-    active, so the loads live here rather than with all the candidates (in a falling
-    bed a tenth of them, in a settled one 60 %). The list is refreshed whenever the
+    active, so the loads live here rather than with all the candidates (B1's
+    falling bed lists a tenth to two fifths of them, its settled bed 55 %). The list is refreshed whenever the
     cycle loop starts; a neighbour build carries it to the new table
     (:func:`agridem.engine.neighbor.carry_active`), so the monitors read the last
     step's loads between runs. The slot arrays have room for every candidate
     (``np.zeros``: pages beyond the slots in use are never made resident).
     """
 
-    count: np.ndarray  # (n,) int32 active candidates of row i (the filter's count)
+    count: np.ndarray  # (n,) int32 scratch: the filter's count per row, then the end2 index's
     keep: np.ndarray  # (>= m,) uint8 the filter's verdict on every candidate
     ptr: np.ndarray  # (n+1,) int32 row i's slots
     k: np.ndarray  # (>= m,) int32 pair index of each slot

@@ -241,6 +241,7 @@ class Simulation:
         self._wall_disp = np.zeros(1)
         self._chunk = chunk_buffer(0)
         self._active: A.Active | None = None
+        self._askin: np.ndarray | None = None  # [current, least, most] active skin
         self.wall_time = 0.0
 
     # ------------------------------------------------------------------ materials
@@ -589,9 +590,9 @@ class Simulation:
     def _active_skin_range(self) -> np.ndarray:
         """[current, least, most] active skin: a fixed ``active_skin`` pins all three;
         by default it starts at 0.1 skin and adapts within 0.02-0.1 skin
-        (:func:`~agridem.engine.kernels.run_cycles`). Larger ones were measured
-        slower for a falling bed (B1, 160,000 balls: 27-28 s -> 31-32 s), no faster
-        for the ring shear test."""
+        (:func:`~agridem.engine.kernels.run_cycles`). A 0.5 skin ceiling was no
+        faster for the ring shear test and slower for a falling bed (B1, 160,000
+        balls: 27-28 s -> 31-32 s, one noisy comparison)."""
         def clamp(s2: float) -> float:
             # Below 1e-4 of the skin the float32 offsets (1e-7 of it) would eat the margin.
             return math.inf if s2 >= self.skin else max(s2, 1e-4 * self.skin)
@@ -601,7 +602,7 @@ class Simulation:
             self._askin = np.array([a, a, a])
             return self._askin
         lo, hi = clamp(0.02 * self.skin), clamp(0.1 * self.skin)
-        now = getattr(self, "_askin", None)
+        now = self._askin
         start = 0.1 * self.skin if now is None or now[1] != lo or now[2] != hi else now[0]
         self._askin = np.array([min(max(start, lo), hi), lo, hi])
         return self._askin
