@@ -178,7 +178,7 @@ def test_the_cut_between_threads_changes_no_bit():
     sim.run(3000)  # the bed has landed: contacts of every kind
     B, C, WC, Wl = sim.balls, sim.pairs, sim.wall_contacts, sim.walls
     act = A.active_for(None, sim.n_balls, len(C.pj))
-    K.filter_active(B, C, act, sim.props, sim._active_skin())
+    K.filter_active(B, C, act, sim.props, float(sim._active_skin_range()[0]))
     nchunks = (sim.n_balls + K.CHUNK - 1) // K.CHUNK
     saved = [a.copy() for a in B], [a.copy() for a in C], [a.copy() for a in WC]
     results = []

@@ -583,10 +583,6 @@ class Simulation:
         rg = float(max(0.0, self.props[:, :, P_RGAP].max())) if self.props.size else 0.0
         return self.skin + rg
 
-    def _active_skin(self) -> float:
-        """The active skin the next cycle loop starts from."""
-        return float(self._active_skin_range()[0])
-
     def _active_skin_range(self) -> np.ndarray:
         """[current, least, most] active skin: a fixed ``active_skin`` pins all three;
         by default it starts at 0.1 skin and adapts within 0.02-0.1 skin
