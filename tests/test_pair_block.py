@@ -189,10 +189,43 @@ def test_the_cut_between_threads_changes_no_bit():
         parts = np.array(parts, np.int64)
         chunk_max = K.chunk_buffer(sim.n_balls)
         K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
-                      np.empty((2, sim.n_balls)))
+                      np.empty((2, sim.n_balls)), K.one_ball_material(B.material))
         K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
         results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, C.fs, act.load,
                                            WC.force, chunk_max)])
     for other in results[1:]:
         for x, y in zip(results[0], other):
             np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("local_damping", [False, True])  # with dashpots (B1), without (B1L)
+def test_the_one_material_shortcut_changes_no_bit(local_damping):
+    # One ball material: the pair pass writes the properties (and, without dashpots,
+    # the masses) into its blocks once; the general path reads them per contact.
+    sim = build_b1(2500, local_damping=local_damping)
+    sim.run(2000)
+    B, C = sim.balls, sim.pairs
+    one = K.one_ball_material(B.material)
+    assert one == B.material[0]
+    act = A.active_for(None, sim.n_balls, len(C.pj))
+    K.filter_active(B, C, act, sim.props, float(sim._active_skin_range()[0]))
+    nchunks = (sim.n_balls + K.CHUNK - 1) // K.CHUNK
+    parts = np.array([0, nchunks], np.int64)
+    saved = [a.copy() for a in B], [a.copy() for a in C], act.load.copy()
+    results = []
+    for material in (one, -1):
+        for tup, keep in zip((B, C), saved[:2]):
+            for a, s in zip(tup, keep):
+                a[...] = s
+        act.load[...] = saved[2]
+        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
+                      np.empty((2, sim.n_balls)), material)
+        results.append([a.copy() for a in (B.force, B.torque, B.e_slip, B.e_dash, C.fs, C.fn,
+                                           C.cflag, act.load)])
+    assert np.abs(results[0][0]).max() > 0
+    for x, y in zip(*results):
+        np.testing.assert_array_equal(x, y)
+    material = B.material.copy()
+    material[-1] += 1
+    assert K.one_ball_material(material) == -1
+    assert K.one_ball_material(material[:0]) == -1

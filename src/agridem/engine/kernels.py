@@ -88,7 +88,7 @@ PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, A, props, gravity, dt, parts, e_row):
+def pair_forces(B, C, A, props, gravity, dt, parts, e_row, one_material):
     """Forces of the active ball-ball candidate pairs (``A``, see :func:`filter_active`),
     row by row (ball ``i`` and its pairs ``i < j``).
 
@@ -100,17 +100,36 @@ def pair_forces(B, C, A, props, gravity, dt, parts, e_row):
     back through NamedTuple fields inside a prange body, so the work lives in a
     plain function. ``e_row`` (2, n) is scratch for the rows' energies (allocated by
     the caller once per cycle loop: a fresh one every step would be large).
+    ``one_material``: the material of every ball, or -1 when they differ
+    (:func:`one_ball_material`).
     """
     n = B.pos.shape[0]
     for p in prange(parts.shape[0] - 1):
         _pair_rows(B, C, A, props, gravity, dt, min(n, parts[p] * CHUNK),
-                   min(n, parts[p + 1] * CHUNK), e_row)
+                   min(n, parts[p + 1] * CHUNK), e_row, one_material)
 
 
 @njit(cache=True)
-def pair_forces_serial(B, C, A, props, gravity, dt, e_row):
+def pair_forces_serial(B, C, A, props, gravity, dt, e_row, one_material):
     """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0], e_row)
+    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0], e_row, one_material)
+
+
+@njit(cache=True)
+def one_ball_material(material):
+    """The material index shared by every ball, or -1 when there are several.
+
+    With one material every ball-ball pair has the same properties: the pair pass
+    then writes them into its block once, not once per contact (eight loads and
+    eight stores fewer per contact; most lab specimens are of one material)."""
+    n = material.shape[0]
+    if n == 0:
+        return -1
+    m0 = material[0]
+    for i in range(1, n):
+        if material[i] != m0:
+            return -1
+    return np.int64(m0)
 
 
 @njit(cache=True, parallel=True)
@@ -327,8 +346,21 @@ def _law_sweep(S, O, nb, dt):
         O[_OTWIST + s] = twist
 
 
+@njit(cache=True, inline="always")
+def _block_props(S, s, props, mi, mj):
+    """The linear law's properties of pair type ``(mi, mj)`` into column ``s`` of a block."""
+    S[_KN + s] = props[mi, mj, P_KN]
+    S[_KS + s] = props[mi, mj, P_KS]
+    S[_MU + s] = props[mi, mj, P_MU]
+    S[_BETA_N + s] = props[mi, mj, P_BETA_N]
+    S[_BETA_S + s] = props[mi, mj, P_BETA_S]
+    S[_DP_MODE + s] = props[mi, mj, P_DP_MODE]
+    S[_RGAP + s] = props[mi, mj, P_RGAP]
+    S[_LIN_MODE + s] = props[mi, mj, P_LIN_MODE]
+
+
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row):
+def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row, one_material):
     """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
     a scalar sweep over the active candidates that lists the contacts (their state,
     properties and the two balls' data into the block), the geometry and the law over
@@ -375,6 +407,22 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row):
     SK = np.empty(PAIR_BLOCK, np.int64)  # pair index
     SQ = np.empty(PAIR_BLOCK, np.int64)  # slot
     SI = np.empty(PAIR_BLOCK, np.int64)  # row (end1)
+    # Columns that are the same for every contact are written once (one material:
+    # the properties; no dashpot: the masses, which the law then picks away; no
+    # bonds: the bond flag).
+    uniform = one_material >= 0
+    rgap_one = 0.0
+    masses = True
+    if uniform:
+        mo = np.uint32(one_material)
+        rgap_one = props[mo, mo, P_RGAP]
+        masses = props[mo, mo, P_BETA_N] > 0.0 or props[mo, mo, P_BETA_S] > 0.0
+        for s in range(PAIR_BLOCK):
+            _block_props(S, s, props, mo, mo)
+            S[_IMS + s] = 1.0
+    if not has_bonds:
+        for s in range(PAIR_BLOCK):
+            S[_BONDED + s] = 0.0
     # Per-row slip and dashpot energies, summed in the row's order.
     for ii in range(r0, r1):
         e_row[0, ii] = 0.0
@@ -433,20 +481,16 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row):
             dy = b_pos[j, 1] - yi
             dz = b_pos[j, 2] - zi
             rj = b_radius[j]
-            mj = np.uint32(b_material[j])
-            reach = ri + rj + props[mi, mj, P_RGAP]
+            if uniform:
+                reach = ri + rj + rgap_one
+            else:
+                mj = np.uint32(b_material[j])
+                reach = ri + rj + props[mi, mj, P_RGAP]
+                _block_props(S, nb, props, mi, mj)
             d2 = dx * dx + dy * dy + dz * dz
             bonded = has_bonds and c_bstate[k] == BONDED
             flag = c_cflag[k]
             touch = (((reach >= 0.0) & (d2 <= reach * reach)) | bonded) & (d2 != 0.0)
-            S[_KN + nb] = props[mi, mj, P_KN]
-            S[_KS + nb] = props[mi, mj, P_KS]
-            S[_MU + nb] = props[mi, mj, P_MU]
-            S[_BETA_N + nb] = props[mi, mj, P_BETA_N]
-            S[_BETA_S + nb] = props[mi, mj, P_BETA_S]
-            S[_DP_MODE + nb] = props[mi, mj, P_DP_MODE]
-            S[_RGAP + nb] = props[mi, mj, P_RGAP]
-            S[_LIN_MODE + nb] = props[mi, mj, P_LIN_MODE]
             S[_WAS_ACTIVE + nb] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
             S[_HAS_NORMAL + nb] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
             S[_FSX + nb] = c_fs[k, 0]
@@ -473,8 +517,10 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row):
             S[_W2X + nb] = b_spin[j, 0]
             S[_W2Y + nb] = b_spin[j, 1]
             S[_W2Z + nb] = b_spin[j, 2]
-            S[_IMS + nb] = imi + b_inv_mass[j]
-            S[_BONDED + nb] = 1.0 if bonded else 0.0
+            if masses:
+                S[_IMS + nb] = imi + b_inv_mass[j]
+            if has_bonds:
+                S[_BONDED + nb] = 1.0 if bonded else 0.0
             SK[nb] = k
             SQ[nb] = slot
             SI[nb] = ii
@@ -1258,6 +1304,7 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     pair_parts = np.empty(nparts + 1, np.int64)
     ball_parts = np.empty(nparts + 1, np.int64)
     e_row = np.empty((2, B.pos.shape[0]))
+    one_material = one_ball_material(B.material)
     pair_parts[0] = ball_parts[0] = 0
     pair_parts[nparts] = ball_parts[nparts] = nchunks
     stale = True
@@ -1272,10 +1319,10 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                 if nparts > 1:
                     balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
         if serial:
-            pair_forces_serial(B, C, A, props, gravity, dt, e_row)
+            pair_forces_serial(B, C, A, props, gravity, dt, e_row, one_material)
             advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
         else:
-            pair_forces(B, C, A, props, gravity, dt, pair_parts, e_row)
+            pair_forces(B, C, A, props, gravity, dt, pair_parts, e_row, one_material)
             advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, ball_parts)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
