@@ -107,20 +107,20 @@ def _sort_row(a, lo, hi):
 
 
 @njit(cache=True, parallel=True)
-def _pair_rows(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin, old_row_ptr,
+def _pair_rows(pos, radius, lo, cs, dims, cell_start, order, margin, old_row_ptr,
                old_pj, old_bstate, row_ptr, pj, scratch, counts):
     """Count into ``counts`` (``pj`` empty; the first ``ROW_CAP`` of each row go to
     ``scratch``) or fill (``row_ptr`` given: rows that fit are copied from
     ``scratch``, the others searched again) the candidate rows."""
     n = pos.shape[0]
     for c in prange((n + ROWS - 1) // ROWS):
-        _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+        _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin,
                          old_row_ptr, old_pj, old_bstate, row_ptr, pj, scratch, c * ROWS,
                          min(n, (c + 1) * ROWS), counts)
 
 
 @njit(cache=True)
-def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin,
                      old_row_ptr, old_pj, old_bstate, row_ptr, pj, scratch, r0, r1, counts):
     fill = pj.shape[0] > 0
     has_bonds = old_bstate.shape[0] == old_pj.shape[0] and old_pj.shape[0] > 0
@@ -143,11 +143,10 @@ def _pair_rows_range(pos, radius, spos, srad, lo, cs, dims, cell_start, order, m
                         j = order[q]
                         if j <= i:
                             continue
-                        # Cell-ordered copies: the inner loop reads memory in sequence.
-                        ex = spos[q, 0] - xi
-                        ey = spos[q, 1] - yi
-                        ez = spos[q, 2] - zi
-                        reach = ri + srad[q] + margin
+                        ex = pos[j, 0] - xi
+                        ey = pos[j, 1] - yi
+                        ez = pos[j, 2] - zi
+                        reach = ri + radius[j] + margin
                         if ex * ex + ey * ey + ez * ez < reach * reach:
                             if fill:
                                 pj[base + cnt] = j
@@ -401,25 +400,23 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
         cs *= 2.0
         lo, dims = _grid(B.pos, cs)
     cell_start, order = bin_balls(B.pos, lo, cs, dims)
-    spos = B.pos[order]
-    srad = B.radius[order]
     scratch = np.empty((n, ROW_CAP), np.int32)
     counts = np.empty(n, np.int32)
     old_rows = (old["row_ptr"], old["pj"], old["bstate"])
-    _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin, *old_rows,
+    _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin, *old_rows,
                np.zeros(0, np.int64), np.zeros(0, np.int32), scratch, counts)
     row_ptr = np.zeros(n + 1, np.int64)
     np.cumsum(counts, dtype=np.int64, out=row_ptr[1:])
     m = int(row_ptr[-1])
     if counts.max() <= ROW_CAP:
-        del spos, srad, order, cell_start  # the search is over: free them first
+        del order, cell_start  # the search is over: free them first
         pj = np.empty(m, np.int32)
         _rows_from_scratch(scratch, row_ptr, pj)
     else:
         pj = np.empty(m, np.int32)
-        _pair_rows(B.pos, B.radius, spos, srad, lo, cs, dims, cell_start, order, margin,
+        _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin,
                    *old_rows, row_ptr, pj, scratch, counts)
-        del spos, srad, order, cell_start
+        del order, cell_start
     del scratch, counts, old_rows
     pi = np.empty(m, np.int32)
     src = np.empty(m, np.int32)
