@@ -1130,9 +1130,16 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
+            from multiprocessing.managers import SyncManager
+
+            from agridem.workers import die_with_parent
 
             ctx = mp.get_context("spawn")  # numba's threading layers are not fork-safe
-            with ctx.Manager() as manager:
+            # The manager and the workers end with this process, even when it is killed.
+            tie = (os.getpid(),)
+            manager = SyncManager(ctx=ctx)
+            manager.start(die_with_parent, tie)
+            with manager:
                 queue = manager.Queue()
                 # Pressures not finished yet: a worker takes cores // min(workers, that)
                 # threads as the others finish (unless the threads were set).
@@ -1140,7 +1147,8 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
                     cfg.threads is None and cfg.n_particles >= THREADED_FROM_PARTICLES) else None
                 # Lowest stress first: it needs the most cycles (1/sqrt(sigma)).
                 order = sorted(range(n), key=lambda i: cfg.pressures[i])
-                with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                         initializer=die_with_parent, initargs=tie) as pool:
                     futs = {pool.submit(_worker, cfg.to_dict(), cfg.pressures[i], str(spec_path),
                                         queue, i, snap_dir(i), threads, running, workers): i
                             for i in order}
