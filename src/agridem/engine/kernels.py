@@ -58,11 +58,7 @@ from agridem.engine.contact import (
     MODEL_PBOND,
     P_BETA_N,
     P_BETA_S,
-    P_DP_MODE,
     P_KN,
-    P_KS,
-    P_LIN_MODE,
-    P_MU,
     P_MODEL,
     P_RGAP,
     law_core,
@@ -348,15 +344,17 @@ def _law_sweep(S, O, nb, dt):
 
 @njit(cache=True, inline="always")
 def _block_props(S, s, props, mi, mj):
-    """The linear law's properties of pair type ``(mi, mj)`` into column ``s`` of a block."""
-    S[_KN + s] = props[mi, mj, P_KN]
-    S[_KS + s] = props[mi, mj, P_KS]
-    S[_MU + s] = props[mi, mj, P_MU]
-    S[_BETA_N + s] = props[mi, mj, P_BETA_N]
-    S[_BETA_S + s] = props[mi, mj, P_BETA_S]
-    S[_DP_MODE + s] = props[mi, mj, P_DP_MODE]
-    S[_RGAP + s] = props[mi, mj, P_RGAP]
-    S[_LIN_MODE + s] = props[mi, mj, P_LIN_MODE]
+    """:func:`~agridem.engine.contact.law_props` of pair type ``(mi, mj)`` into column
+    ``s`` of a block."""
+    kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode = law_props(props, mi, mj)
+    S[_KN + s] = kn
+    S[_KS + s] = ks
+    S[_MU + s] = mu
+    S[_BETA_N + s] = beta_n
+    S[_BETA_S + s] = beta_s
+    S[_DP_MODE + s] = mode
+    S[_RGAP + s] = rgap
+    S[_LIN_MODE + s] = lin_mode
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
