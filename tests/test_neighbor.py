@@ -77,7 +77,8 @@ def test_format_2_checkpoints_load_with_per_ball_energies(tmp_path):
     meta["format_version"] = 2
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
     # Spread each ball's sums over its pairs, as format 2 held them per pair.
-    pi = arrays["pairs.pi"]
+    pi = np.repeat(np.arange(sim.n_balls), np.diff(arrays["pairs.row_ptr"])).astype(np.int32)
+    arrays["pairs.pi"] = pi  # formats 1-4 stored it
     rows = np.bincount(pi, minlength=sim.n_balls)
     for name in ("e_slip", "e_dash"):
         per_ball = arrays.pop(f"balls.{name}")
@@ -279,3 +280,40 @@ def test_the_active_skin_follows_the_motion():
     assert adaptive._active.ptr[-1] < fixed._active.ptr[-1]
     for x, y in zip(_state(adaptive), _state(fixed)):
         np.testing.assert_array_equal(x, y)
+
+
+def test_wall_rows_longer_than_the_scratch_are_searched_again():
+    # A fine mesh puts a dozen facets within reach of a ball, more than the counting
+    # pass keeps (neighbor.WALL_ROW_CAP); those rows are searched again. Every row
+    # must hold exactly the pieces within the margin, whatever its length.
+    from agridem.engine.geometry import piece_contact, piece_row
+
+    sim = Simulation(gravity=(0, 0, -9.81), dt=1e-6, skin=0.4e-3)
+    sim.add_material(Material("grain", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
+    nx = 12
+    g = np.linspace(-3e-3, 3e-3, nx + 1)
+    xx, yy = np.meshgrid(g, g, indexing="ij")
+    vertices = np.column_stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)])
+    tris = []
+    for a in range(nx):
+        for b in range(nx):
+            v = a * (nx + 1) + b
+            tris += [(v, v + nx + 1, v + 1), (v + 1, v + nx + 1, v + nx + 2)]
+    sim.add_mesh("floor", vertices, np.array(tris), "grain")
+    sim.add_plane("side", (-1e-3, 0, 0), (1, 0, 0), "grain")
+    pos = [(0.0, 0.0, 1.05e-3), (2e-3, 2e-3, 1.2e-3), (-0.5e-3, 0.3e-3, 1.0e-3), (0, 0, 5e-3)]
+    sim.add_balls(pos, 1e-3, "grain")
+    sim.rebuild_neighbours()
+    wc, wl, b = sim.wall_contacts, sim.walls, sim.balls
+    margin = sim._margin()
+    lengths = np.diff(wc.row_ptr)
+    assert lengths.max() > neighbor.WALL_ROW_CAP
+    for i in range(sim.n_balls):
+        want = []
+        for p in range(len(wl.ptype)):
+            *_, gap, _, ok = piece_contact(wl.ptype[p], piece_row(wl.geom, p), wl.pflags[p],
+                                           *b.pos[i], b.radius[i])
+            if ok and gap < margin:
+                want.append(p)
+        got = wc.piece[wc.row_ptr[i]:wc.row_ptr[i + 1]].tolist()
+        assert got == sorted(want)

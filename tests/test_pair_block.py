@@ -189,7 +189,7 @@ def test_the_cut_between_threads_changes_no_bit():
         parts = np.array(parts, np.int64)
         chunk_max = K.chunk_buffer(sim.n_balls)
         K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
-                      np.empty((2, sim.n_balls)), K.one_ball_material(B.material))
+                      K.one_ball_material(B.material))
         K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
         results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, C.fs, act.load,
                                            WC.force, chunk_max)])
@@ -218,8 +218,7 @@ def test_the_one_material_shortcut_changes_no_bit(local_damping):
             for a, s in zip(tup, keep):
                 a[...] = s
         act.load[...] = saved[2]
-        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
-                      np.empty((2, sim.n_balls)), material)
+        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts, material)
         results.append([a.copy() for a in (B.force, B.torque, B.e_slip, B.e_dash, C.fs, C.fn,
                                            C.cflag, act.load)])
     assert np.abs(results[0][0]).max() > 0

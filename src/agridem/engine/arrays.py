@@ -49,7 +49,6 @@ class Pairs(NamedTuple):
     """
 
     row_ptr: np.ndarray  # (n+1,) int64
-    pi: np.ndarray  # (m,) int32
     pj: np.ndarray  # (m,) int32
     fs: np.ndarray  # (m, 3) shear force on end2
     fn: np.ndarray  # (m,) linear normal force, compression positive
@@ -62,6 +61,13 @@ class Pairs(NamedTuple):
     mbt: np.ndarray  # (mb,) bond twisting moment on end2
     mbb: np.ndarray  # (mb, 3) bond bending moment on end2
     e_bond_break: np.ndarray  # (mb,) strain energy released at breakage, J
+
+    @property
+    def pi(self) -> np.ndarray:
+        """End1 of every pair, (m,) int32, from ``row_ptr`` (not stored: the kernels walk
+        the rows, and B1's settled 160,000-ball bed holds 754,000 candidates)."""
+        n = self.row_ptr.shape[0] - 1
+        return np.repeat(np.arange(max(n, 0), dtype=np.int32), np.diff(self.row_ptr))
 
 
 class Active(NamedTuple):
@@ -160,8 +166,8 @@ def empty_balls(n: int = 0) -> Balls:
 
 def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
     mb = m if bonds else 0
-    return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(m, np.int32),
-                 np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8),
+    return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros((m, 3)), np.zeros(m),
+                 np.zeros((m, 3)), np.zeros(m, np.uint8),
                  np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb),
                  np.zeros((mb, 3)), np.zeros(mb))
 
@@ -173,12 +179,21 @@ def empty_active(n: int, m: int) -> Active:
                   np.zeros(m, np.int32), np.zeros((n, 3), np.float32))
 
 
-def active_for(active: Active | None, n: int, m: int) -> Active:
+def active_for(active: Active | None, n: int, m: int, keep_slots: bool = True) -> Active:
     """``active`` if it fits ``n`` balls and ``m`` pairs, else one with room for 25 %
-    more pairs (growth between builds then reuses it) and the same slots: the loads
-    of the last step survive the move, and balls added since have no slot yet."""
+    more pairs (growth between builds then reuses it).
+
+    With ``keep_slots`` the new list has the same slots: the loads of the last step
+    survive the move, and balls added since have no slot yet. Without it the new
+    list is empty, for a caller that lists the slots afresh before anything reads
+    them (a cycle loop, :func:`agridem.engine.kernels.run_cycles`): the old list is
+    then not copied, so the two are never resident together (B1, 160,000 balls:
+    the copy raised the run's peak by 34 MB, 210 B per ball).
+    """
     if active is not None and active.count.shape[0] == n and active.k.shape[0] >= m:
         return active
+    if not keep_slots:
+        return empty_active(n, m + m // 4)
     new = empty_active(n, m + m // 4)
     n0 = -1 if active is None else active.count.shape[0]
     na = 0 if n0 < 0 else int(active.ptr[n0])

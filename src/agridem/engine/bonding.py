@@ -107,13 +107,14 @@ def install_bonds(sim: Simulation, materials: list[str] | None = None, gap: floa
         sim.skin = skin
     b = sim.balls
     c = sim.pairs
-    if len(c.pi) == 0:
+    if len(c.pj) == 0:
         return 0
-    mi = b.material[c.pi]
+    pi = c.pi
+    mi = b.material[pi]
     mj = b.material[c.pj]
-    d = b.pos[c.pj] - b.pos[c.pi]
+    d = b.pos[c.pj] - b.pos[pi]
     dist = np.linalg.norm(d, axis=1)
-    ri = b.radius[c.pi]
+    ri = b.radius[pi]
     rj = b.radius[c.pj]
     g = dist - ri - rj
     ok = (select[mi] & select[mj] & (sim.props[mi, mj, P_MODEL] == MODEL_PBOND)
@@ -196,17 +197,18 @@ class CrackLog:
         if len(broken) == 0:
             return
         n = np.int64(max(sim.n_balls, 1))
-        keys = c.pi[broken].astype(np.int64) * n + c.pj[broken]
+        pi = c.pi
+        keys = pi[broken].astype(np.int64) * n + c.pj[broken]
         fresh = ~np.isin(keys, self._seen, assume_unique=False)
         if not fresh.any():
             return
         idx = broken[fresh]
         self._seen = np.union1d(self._seen, keys[fresh])
-        mid = 0.5 * (sim.balls.pos[c.pi[idx]] + sim.balls.pos[c.pj[idx]])
+        mid = 0.5 * (sim.balls.pos[pi[idx]] + sim.balls.pos[c.pj[idx]])
         for k, p in zip(idx, mid):
             self.step.append(sim.step)
             self.time.append(sim.time)
-            self.ball1.append(int(c.pi[k]))
+            self.ball1.append(int(pi[k]))
             self.ball2.append(int(c.pj[k]))
             self.mode.append(int(c.bstate[k]))
             self.position.append(p)

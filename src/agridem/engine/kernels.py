@@ -84,7 +84,7 @@ PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, A, props, gravity, dt, parts, e_row, one_material):
+def pair_forces(B, C, A, props, gravity, dt, parts, one_material):
     """Forces of the active ball-ball candidate pairs (``A``, see :func:`filter_active`),
     row by row (ball ``i`` and its pairs ``i < j``).
 
@@ -94,21 +94,19 @@ def pair_forces(B, C, A, props, gravity, dt, parts, e_row, one_material):
     the slots where a ball is end2. The parallel loop hands each thread one run of
     chunks of balls, ``parts[p]:parts[p + 1]`` (:func:`balance_parts`). Numba does not write
     back through NamedTuple fields inside a prange body, so the work lives in a
-    plain function. ``e_row`` (2, n) is scratch for the rows' energies (allocated by
-    the caller once per cycle loop: a fresh one every step would be large).
-    ``one_material``: the material of every ball, or -1 when they differ
+    plain function. ``one_material``: the material of every ball, or -1 when they differ
     (:func:`one_ball_material`).
     """
     n = B.pos.shape[0]
     for p in prange(parts.shape[0] - 1):
         _pair_rows(B, C, A, props, gravity, dt, min(n, parts[p] * CHUNK),
-                   min(n, parts[p + 1] * CHUNK), e_row, one_material)
+                   min(n, parts[p + 1] * CHUNK), one_material)
 
 
 @njit(cache=True)
-def pair_forces_serial(B, C, A, props, gravity, dt, e_row, one_material):
+def pair_forces_serial(B, C, A, props, gravity, dt, one_material):
     """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0], e_row, one_material)
+    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0], one_material)
 
 
 @njit(cache=True)
@@ -358,7 +356,7 @@ def _block_props(S, s, props, mi, mj):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row, one_material):
+def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
     a scalar sweep over the active candidates that lists the contacts (their state,
     properties and the two balls' data into the block), the geometry and the law over
@@ -421,10 +419,12 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row, one_material):
     if not has_bonds:
         for s in range(PAIR_BLOCK):
             S[_BONDED + s] = 0.0
-    # Per-row slip and dashpot energies, summed in the row's order.
-    for ii in range(r0, r1):
-        e_row[0, ii] = 0.0
-        e_row[1, ii] = 0.0
+    # The slip and dashpot energies of row ``e_i``'s contacts, summed in the row's order
+    # and added to the ball's when the next row's contacts start (contacts come in row
+    # order): no per-ball scratch (B1, 160,000 balls: 2.6 MB).
+    e_i = np.uint32(r0)
+    e_slip_row = 0.0
+    e_dash_row = 0.0
     ii = r0
     q = 0
     q1 = 0
@@ -561,8 +561,14 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row, one_material):
             ny = O[_ONY + s]
             nz = O[_ONZ + s]
             ai = O[_OAI + s]
-            e_row[0, i] += e_slip
-            e_row[1, i] += e_dash
+            # Without a branch (rows end at no predictable contact): a new row adds
+            # the finished row's sums, the same row adds exact zeros.
+            row_ends = 1.0 if i != e_i else 0.0
+            b_e_slip[e_i] += e_slip_row * row_ends
+            b_e_dash[e_i] += e_dash_row * row_ends
+            e_i = i
+            e_slip_row = e_slip_row * (1.0 - row_ends) + e_slip
+            e_dash_row = e_dash_row * (1.0 - row_ends) + e_dash
             if S[_BONDED + s] != 0.0:
                 mi = np.uint32(b_material[i])
                 j = np.uint32(c_pj[k])
@@ -616,9 +622,9 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, e_row, one_material):
             c_nold[k, 1] = ny
             c_nold[k, 2] = nz
             c_cflag[k] = flag | F_NORMAL
-    for ii in range(r0, r1):
-        b_e_slip[ii] += e_row[0, ii]
-        b_e_dash[ii] += e_row[1, ii]
+    if r1 > r0:
+        b_e_slip[e_i] += e_slip_row
+        b_e_dash[e_i] += e_dash_row
 
 
 @njit(cache=True)
@@ -811,7 +817,6 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     b_pos_build = B.pos_build
     b_e_damp = B.e_damp
     a_offset = A.offset
-    c_pi = C.pi
     a_col_ptr = A.col_ptr
     a_col_idx = A.col_idx
     a_load = A.load
@@ -846,7 +851,7 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     wl_velocity = Wl.velocity
     wl_spin = Wl.spin
     n = b_pos.shape[0]
-    has_moment = c_mbb.shape[0] == c_pi.shape[0] and c_pi.shape[0] > 0
+    has_moment = c_mbb.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0
     dmax = 0.0
     bad = 0.0
     amax = 0.0
@@ -1301,7 +1306,6 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     nparts = max(1, threads)
     pair_parts = np.empty(nparts + 1, np.int64)
     ball_parts = np.empty(nparts + 1, np.int64)
-    e_row = np.empty((2, B.pos.shape[0]))
     one_material = one_ball_material(B.material)
     pair_parts[0] = ball_parts[0] = 0
     pair_parts[nparts] = ball_parts[nparts] = nchunks
@@ -1317,10 +1321,10 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                 if nparts > 1:
                     balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
         if serial:
-            pair_forces_serial(B, C, A, props, gravity, dt, e_row, one_material)
+            pair_forces_serial(B, C, A, props, gravity, dt, one_material)
             advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
         else:
-            pair_forces(B, C, A, props, gravity, dt, pair_parts, e_row, one_material)
+            pair_forces(B, C, A, props, gravity, dt, pair_parts, one_material)
             advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, ball_parts)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:

@@ -25,8 +25,8 @@ def contact_force_stats(B, C, A, WC):
     total = 0.0
     npp = 0
     npw = 0
-    has_bonds = C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
-    for k in range(C.pi.shape[0]):
+    has_bonds = C.bstate.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0
+    for k in range(C.pj.shape[0]):
         if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
             npp += 1
     for s in range(A.ptr[A.ptr.shape[0] - 1]):
@@ -68,12 +68,12 @@ def applied_force_stats(B, C, A, WC, gravity):
     g = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
     for i in range(n):
         applied[i] = B.mass[i] * g
-    for s in range(A.ptr[A.ptr.shape[0] - 1]):
-        k = A.k[s]
-        f = A.load[s]
-        a = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-        applied[C.pi[k]] += a
-        applied[C.pj[k]] += a
+    for i in range(n):
+        for s in range(A.ptr[i], A.ptr[i + 1]):
+            f = A.load[s]
+            a = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+            applied[i] += a
+            applied[C.pj[A.k[s]]] += a
     for k in range(WC.ball.shape[0]):
         if WC.keep[k]:
             f = WC.force[k]
@@ -84,18 +84,19 @@ def applied_force_stats(B, C, A, WC, gravity):
 @njit(cache=True)
 def strain_energy(B, C, WC, Wl, props):
     e = 0.0
-    has_bonds = C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0
-    for k in range(C.pi.shape[0]):
-        p = props[B.material[C.pi[k]], B.material[C.pj[k]]]
-        if C.cflag[k] & F_ACTIVE:
-            if p[P_KN] > 0.0:
-                e += 0.5 * C.fn[k] ** 2 / p[P_KN]
-            if p[P_KS] > 0.0:
-                e += 0.5 * (C.fs[k, 0] ** 2 + C.fs[k, 1] ** 2 + C.fs[k, 2] ** 2) / p[P_KS]
-        if has_bonds and C.bstate[k] == BONDED:
-            e += bond_energy(p, B.radius[C.pi[k]], B.radius[C.pj[k]], C.fbn[k], C.fbs[k, 0],
-                             C.fbs[k, 1], C.fbs[k, 2], C.mbt[k], C.mbb[k, 0], C.mbb[k, 1],
-                             C.mbb[k, 2])
+    has_bonds = C.bstate.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0
+    for i in range(C.row_ptr.shape[0] - 1):
+        for k in range(C.row_ptr[i], C.row_ptr[i + 1]):
+            p = props[B.material[i], B.material[C.pj[k]]]
+            if C.cflag[k] & F_ACTIVE:
+                if p[P_KN] > 0.0:
+                    e += 0.5 * C.fn[k] ** 2 / p[P_KN]
+                if p[P_KS] > 0.0:
+                    e += 0.5 * (C.fs[k, 0] ** 2 + C.fs[k, 1] ** 2 + C.fs[k, 2] ** 2) / p[P_KS]
+            if has_bonds and C.bstate[k] == BONDED:
+                e += bond_energy(p, B.radius[i], B.radius[C.pj[k]], C.fbn[k], C.fbs[k, 0],
+                                 C.fbs[k, 1], C.fbs[k, 2], C.mbt[k], C.mbb[k, 0], C.mbb[k, 1],
+                                 C.mbb[k, 2])
     for k in range(WC.ball.shape[0]):
         if WC.keep[k] and (WC.cflag[k] & F_ACTIVE):
             p = props[B.material[WC.ball[k]], Wl.material[Wl.pwall[WC.piece[k]]]]
@@ -139,22 +140,22 @@ def timestep_estimate(B, C, A, WC, Wl, props):
     kt = np.zeros((n, 3))
     kr = np.zeros((n, 3))
     # Every contact is an active slot (the arms are kept with the loads).
-    for s in range(A.ptr[A.ptr.shape[0] - 1]):
-        k = A.k[s]
-        if not (C.cflag[k] & F_ACTIVE):
-            continue
-        i = C.pi[k]
-        j = C.pj[k]
-        p = props[B.material[i], B.material[j]]
-        kn = _eff(p[P_KN], p[3])
-        ks = _eff(p[P_KS], p[4])
-        for d in range(3):
-            nd2 = C.nold[k, d] ** 2
-            t = kn * nd2 + ks * (1.0 - nd2)
-            kt[i, d] += t
-            kt[j, d] += t
-            kr[i, d] += ks * A.load[s, 6] ** 2 * (1.0 - nd2)
-            kr[j, d] += ks * A.load[s, 7] ** 2 * (1.0 - nd2)
+    for i in range(n):
+        for s in range(A.ptr[i], A.ptr[i + 1]):
+            k = A.k[s]
+            if not (C.cflag[k] & F_ACTIVE):
+                continue
+            j = C.pj[k]
+            p = props[B.material[i], B.material[j]]
+            kn = _eff(p[P_KN], p[3])
+            ks = _eff(p[P_KS], p[4])
+            for d in range(3):
+                nd2 = C.nold[k, d] ** 2
+                t = kn * nd2 + ks * (1.0 - nd2)
+                kt[i, d] += t
+                kt[j, d] += t
+                kr[i, d] += ks * A.load[s, 6] ** 2 * (1.0 - nd2)
+                kr[j, d] += ks * A.load[s, 7] ** 2 * (1.0 - nd2)
     for k in range(WC.ball.shape[0]):
         if not (WC.keep[k] and (WC.cflag[k] & F_ACTIVE)):
             continue

@@ -30,8 +30,10 @@ ROWS = 256
 # so the few longer rows are searched again and the scratch stays small (it is the
 # largest array of a build).
 ROW_CAP = 6
-# The same for the ball-wall rows: a few pieces each, a dozen or so next to a mesh.
-WALL_ROW_CAP = 12
+# The same for the ball-wall rows: most balls have none, a box corner gives three, a
+# ball next to a mesh a dozen or so (searched again: B1's 160,000 balls needed 7.7 MB
+# of scratch at 12, the largest array of the build).
+WALL_ROW_CAP = 4
 
 
 @njit(cache=True)
@@ -186,10 +188,9 @@ def _row_from_scratch(scratch, row_ptr, out, i):
 
 
 @njit(cache=True, parallel=True)
-def _match_pairs(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj, pi, src,
-                 dropped):
+def _match_pairs(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj, src, dropped):
     """Two-pointer merge of the old and new rows: ``src[k]`` is the old index of new pair
-    ``k`` (-1 for a new candidate), and ``pi`` is filled.
+    ``k`` (-1 for a new candidate).
 
     ``dropped[c]`` receives, for the bonds of chunk ``c``'s rows that leave the list, their
     breakage energy (column 2) and how many of them broke in tension (4) and in
@@ -198,11 +199,11 @@ def _match_pairs(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj,
     n = row_ptr.shape[0] - 1
     for c in prange((n + ROWS - 1) // ROWS):
         _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj,
-                               pi, src, dropped, c * ROWS, min(n, (c + 1) * ROWS))
+                               src, dropped, c * ROWS, min(n, (c + 1) * ROWS))
 
 
 @njit(cache=True)
-def _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj, pi,
+def _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, row_ptr, pj,
                            src, dropped, r0, r1):
     nold_rows = old_row_ptr.shape[0] - 1
     bonds_old = old_bstate.shape[0] == old_pj.shape[0] and old_pj.shape[0] > 0
@@ -210,7 +211,6 @@ def _match_pair_rows_range(old_row_ptr, old_pj, old_bstate, old_e_bond_break, ro
         b = row_ptr[i]
         b1 = row_ptr[i + 1]
         for k in range(b, b1):
-            pi[k] = i
             src[k] = -1
         if i >= nold_rows:
             continue
@@ -364,7 +364,7 @@ def active_from_loads(pairs: Pairs, load: np.ndarray) -> Active:
 
 
 # History fields of the pair table, carried from the old table by ``_match_pairs``'s
-# source index (the rest, row_ptr, pi, pj, is rebuilt).
+# source index (the rest, row_ptr and pj, is rebuilt).
 _HISTORY = ("fs", "fn", "nold", "cflag")
 _BOND_HISTORY = ("bstate", "fbn", "fbs", "mbt", "mbb", "e_bond_break")
 
@@ -418,16 +418,15 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
                    *old_rows, row_ptr, pj, scratch, counts)
         del order, cell_start
     del scratch, counts, old_rows
-    pi = np.empty(m, np.int32)
     src = np.empty(m, np.int32)
-    _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj, pi,
-                 src, dropped)
+    _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj, src,
+                 dropped)
     if active is not None and active.ptr.shape[0] == n + 1:
         carry_active(active, row_ptr, src)
         end2_index(pj, active)
     for name in ("row_ptr", "pj"):
         del old[name]
-    new = {"row_ptr": row_ptr, "pi": pi, "pj": pj}
+    new = {"row_ptr": row_ptr, "pj": pj}
     for name in _HISTORY + _BOND_HISTORY:
         field = old.pop(name)
         if name in _HISTORY or bonds:
@@ -494,26 +493,30 @@ def _facet_grid(Wl, reach, cs):
 
 
 @njit(cache=True, parallel=True)
-def _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch):
-    """Count (``piece`` empty; first ``WALL_ROW_CAP`` to ``scratch``) or fill the rows.
+def _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch,
+               counts):
+    """Count into ``counts`` (``piece`` empty; the first ``WALL_ROW_CAP`` of each row go
+    to ``scratch``) or fill the rows (rows that fit are copied from ``scratch``, the
+    others searched again).
 
     ``analytic`` lists the pieces that are not triangles (every ball tests them);
     triangles come from the facet grid.
     """
     n = B.pos.shape[0]
-    counts = np.zeros(n, np.int64)
     for c in prange((n + ROWS - 1) // ROWS):
         _wall_rows_range(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece,
                          scratch, c * ROWS, min(n, (c + 1) * ROWS), counts)
-    return counts
 
 
 @njit(cache=True)
 def _wall_rows_range(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece,
                      scratch, r0, r1, counts):
+    fill = piece.shape[0] > 0
+    has_tri = items.shape[0] > 0
     for i in range(r0, r1):
-        fill = piece.shape[0] > 0
-        has_tri = items.shape[0] > 0
+        if fill and counts[i] <= WALL_ROW_CAP:
+            _row_from_scratch(scratch, row_ptr, piece, i)
+            continue
         x = B.pos[i, 0]
         y = B.pos[i, 1]
         z = B.pos[i, 2]
@@ -616,16 +619,18 @@ def build_wall_contacts(B: Balls, Wl: Walls, old: WallContacts, margin: float,
         lo, dims, start, items = _facet_grid(Wl, reach, cs)
     row_ptr = np.zeros(n + 1, np.int64)
     scratch = np.empty((n, WALL_ROW_CAP), np.int32)
+    counts = np.empty(n, np.int32)
     analytic = np.flatnonzero(Wl.ptype != TRIANGLE)
-    counts = _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr,
-                        np.zeros(0, np.int32), scratch)
-    row_ptr[1:] = np.cumsum(counts)
+    _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr,
+               np.zeros(0, np.int32), scratch, counts)
+    np.cumsum(counts, dtype=np.int64, out=row_ptr[1:])
     piece = np.empty(int(row_ptr[-1]), np.int32)
     if counts.max() <= WALL_ROW_CAP:
         _rows_from_scratch(scratch, row_ptr, piece)
     else:
-        _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch)
-    del scratch
+        _wall_rows(B, Wl, margin, analytic, lo, cs, dims, start, items, row_ptr, piece, scratch,
+                   counts)
+    del scratch, counts
     new = empty_wall_contacts(n, len(piece))._replace(piece=piece)
     new.row_ptr[:] = row_ptr
     _merge_wall_contacts(old, new, dropped)

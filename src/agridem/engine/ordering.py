@@ -77,15 +77,15 @@ def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
     load = A.pair_loads(pairs, active)
     load[swap, 0:3] *= -1.0
     load[swap, 6], load[swap, 7] = load[swap, 7], load[swap, 6]
-    if len(pairs.bstate) == len(pairs.pi):
+    m = len(pairs.pj)
+    if len(pairs.bstate) == m:
         fields["fbs"] = np.where(s, -pairs.fbs, pairs.fbs)
         fields["mbb"] = np.where(s, -pairs.mbb, pairs.mbb)
-    skip = {"row_ptr", "pi", "pj"}
-    per_pair = {k: (v[perm] if len(v) == len(pairs.pi) else v) for k, v in fields.items()
-                if k not in skip}
+    skip = {"row_ptr", "pj"}
+    per_pair = {k: (v[perm] if len(v) == m else v) for k, v in fields.items() if k not in skip}
     pi = lo[perm].astype(np.int32)
     pj = hi[perm].astype(np.int32)
-    p = A.Pairs(row_ptr=_csr(pi, n), pi=pi, pj=pj, **per_pair)
+    p = A.Pairs(row_ptr=_csr(pi, n), pj=pj, **per_pair)
 
     wb = new_id[wall_contacts.ball]
     wperm = np.lexsort((wall_contacts.piece, wb))

@@ -168,37 +168,41 @@ def add_bond_stiffness(B, C, props, kt, kr):
     centre-to-contact-point distance. The bending and twisting terms matter: for
     the paper's soil on 1 mm balls the rotational bound is below the translational one.
     """
-    if not (C.bstate.shape[0] == C.pi.shape[0] and C.pi.shape[0] > 0):
+    if not (C.bstate.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0):
         return
-    for k in range(C.pi.shape[0]):
-        if C.bstate[k] != BONDED:
-            continue
-        i = C.pi[k]
-        j = C.pj[k]
-        p = props[B.material[i], B.material[j]]
-        ri = B.radius[i]
-        rj = B.radius[j]
-        _, area, inertia, polar = bond_section(p, ri, rj)
-        kn = p[P_PB_KN] * area
-        ks = p[P_PB_KS] * area
-        kbend = p[P_PB_KN] * inertia
-        ktwist = p[P_PB_KS] * polar
-        # Lever arms: midway between the surfaces, as in the pair kernel.
-        dx = B.pos[j, 0] - B.pos[i, 0]
-        dy = B.pos[j, 1] - B.pos[i, 1]
-        dz = B.pos[j, 2] - B.pos[i, 2]
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if dist == 0.0:
-            continue
-        gap = dist - ri - rj
-        li = ri + 0.5 * gap
-        lj = rj + 0.5 * gap
-        n = (dx / dist, dy / dist, dz / dist)
-        for d in range(3):
-            nd2 = n[d] * n[d]
-            t = kn * nd2 + ks * (1.0 - nd2)
-            kt[i, d] += t
-            kt[j, d] += t
-            rot = ktwist * nd2 + kbend * (1.0 - nd2)
-            kr[i, d] += ks * li * li * (1.0 - nd2) + rot
-            kr[j, d] += ks * lj * lj * (1.0 - nd2) + rot
+    for i in range(C.row_ptr.shape[0] - 1):
+        for k in range(C.row_ptr[i], C.row_ptr[i + 1]):
+            if C.bstate[k] == BONDED:
+                _add_one_bond(B, C, props, kt, kr, i, k)
+
+
+@njit(cache=True)
+def _add_one_bond(B, C, props, kt, kr, i, k):
+    j = C.pj[k]
+    p = props[B.material[i], B.material[j]]
+    ri = B.radius[i]
+    rj = B.radius[j]
+    _, area, inertia, polar = bond_section(p, ri, rj)
+    kn = p[P_PB_KN] * area
+    ks = p[P_PB_KS] * area
+    kbend = p[P_PB_KN] * inertia
+    ktwist = p[P_PB_KS] * polar
+    # Lever arms: midway between the surfaces, as in the pair kernel.
+    dx = B.pos[j, 0] - B.pos[i, 0]
+    dy = B.pos[j, 1] - B.pos[i, 1]
+    dz = B.pos[j, 2] - B.pos[i, 2]
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist == 0.0:
+        return
+    gap = dist - ri - rj
+    li = ri + 0.5 * gap
+    lj = rj + 0.5 * gap
+    n = (dx / dist, dy / dist, dz / dist)
+    for d in range(3):
+        nd2 = n[d] * n[d]
+        t = kn * nd2 + ks * (1.0 - nd2)
+        kt[i, d] += t
+        kt[j, d] += t
+        rot = ktwist * nd2 + kbend * (1.0 - nd2)
+        kr[i, d] += ks * li * li * (1.0 - nd2) + rot
+        kr[j, d] += ks * lj * lj * (1.0 - nd2) + rot

@@ -606,11 +606,11 @@ class Simulation:
     def _build(self) -> None:
         if self.skin is None:
             self.skin = 0.2 * float(self.balls.radius.mean()) if self.n_balls else 1e-4
-        if self.uses_bonds and self.pairs.bstate.shape[0] != self.pairs.pi.shape[0]:
+        m = len(self.pairs.pj)
+        if self.uses_bonds and self.pairs.bstate.shape[0] != m:
             self.pairs = self.pairs._replace(
-                bstate=np.zeros(len(self.pairs.pi), np.int8), fbn=np.zeros(len(self.pairs.pi)),
-                fbs=np.zeros((len(self.pairs.pi), 3)), mbt=np.zeros(len(self.pairs.pi)),
-                mbb=np.zeros((len(self.pairs.pi), 3)), e_bond_break=np.zeros(len(self.pairs.pi)))
+                bstate=np.zeros(m, np.int8), fbn=np.zeros(m), fbs=np.zeros((m, 3)),
+                mbt=np.zeros(m), mbb=np.zeros((m, 3)), e_bond_break=np.zeros(m))
         margin = self._margin()
         if self._active is not None:
             self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj))
@@ -730,7 +730,10 @@ class Simulation:
             while self.step < stop:
                 if self._needs_build:
                     self._build()
-                self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj))
+                # The cycle loop lists the slots afresh (run_cycles): a list that must grow
+                # is replaced, not copied.
+                self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj),
+                                            keep_slots=False)
                 done, status = run_cycles(self.balls, self.pairs, self._active,
                                           self.wall_contacts, self.walls, self.props,
                                           self.gravity, self.dt, self.skin,

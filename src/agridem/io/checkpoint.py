@@ -29,7 +29,8 @@ from agridem.errors import ConfigError
 # 3: slip and dashpot energies of ball-ball contacts are kept per ball (end1), not per pair
 # 4: no end2 index (``pairs.col_ptr``, ``pairs.col_idx``): it is rebuilt with the active
 #    list, which keeps the loads; ``pairs.load`` holds them one record per pair
-FORMAT_VERSION = 4
+# 5: no ``pairs.pi``: a pair's end1 is its row (``pairs.row_ptr``)
+FORMAT_VERSION = 5
 MAGIC = "agridem-checkpoint"
 
 _CONTAINERS = (("balls", A.Balls), ("pairs", A.Pairs), ("wallc", A.WallContacts),
@@ -91,7 +92,7 @@ def _upgrade_pairs_v1(arrays: dict) -> None:
 def _upgrade_pairs_v2(arrays: dict) -> None:
     """Format 2 kept the ball-ball slip and dashpot energies per pair; sum them per end1."""
     n = arrays["balls.radius"].shape[0]
-    pi = arrays["pairs.pi"]
+    pi = np.repeat(np.arange(n), np.diff(arrays["pairs.row_ptr"]))
     for name in ("e_slip", "e_dash"):
         arrays[f"balls.{name}"] = np.bincount(pi, weights=arrays.pop(f"pairs.{name}"),
                                               minlength=n)
