@@ -96,6 +96,33 @@ def _return_freed_blocks() -> None:
     mallopt(m_mmap_threshold, min(value, 1 << 30))
 
 
+def _skip_numba_blas_probe() -> None:
+    """Spare every agridem process numba's import of ``scipy.linalg`` (16 MiB resident).
+
+    When numba first loads its numpy support (``numba.np.arraymath``) it imports
+    ``scipy.linalg.cython_blas`` only to decide whether ``np.correlate`` and
+    ``np.convolve`` may call BLAS; agridem's kernels call no BLAS. Loading numba's
+    numpy support here, with that one import refused, makes those two functions use
+    numba's own loop and leaves everything else as it is: ``np.dot`` and
+    ``np.linalg`` in jitted code import BLAS themselves when they are compiled, and
+    ``import scipy.linalg`` works as before. Measured (B1, 2,500 balls, kernels from
+    the cache): 178 -> 162 MiB resident, the same results. Nothing is done when numba's
+    numpy support or scipy's BLAS is loaded already; ``AGRIDEM_NUMBA_BLAS=1`` keeps
+    numba's probe.
+    """
+    name = "scipy.linalg.cython_blas"
+    if (os.environ.get("AGRIDEM_NUMBA_BLAS") == "1" or "numba.np.arraymath" in sys.modules
+            or name in sys.modules):
+        return
+    sys.modules[name] = None  # an import of it now raises ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if name in sys.modules and sys.modules[name] is None:
+            del sys.modules[name]
+
+
 _use_source_keyed_numba_cache()
 _prefer_openmp_threads()
 _return_freed_blocks()
+_skip_numba_blas_probe()
