@@ -129,6 +129,27 @@ def full_step_energies(B, gravity, dt):
 
 
 @njit(cache=True)
+def free_kinetic_energy(B, dt):
+    """Kinetic energy (full-step velocities, as :func:`full_step_energies`) of the
+    degrees of freedom that are not fixed (``B.fixed`` bits 0-2 translation, 3-5
+    rotation). A loop, not numpy: the array expressions held four (n, 3) temporaries,
+    15 MB for 160,000 balls at every health check, the peak of B1's run."""
+    ke = 0.0
+    for i in range(B.pos.shape[0]):
+        fixed = B.fixed[i]
+        mi = 1.0 / B.inv_mass[i]
+        ii = 1.0 / B.inv_inertia[i]
+        for d in range(3):
+            if (fixed >> d) & 1 == 0:
+                v = B.vel[i, d] - 0.5 * dt * B.accel[i, d]
+                ke += 0.5 * mi * v * v
+            if (fixed >> (d + 3)) & 1 == 0:
+                w = B.spin[i, d] - 0.5 * dt * B.ang_accel[i, d]
+                ke += 0.5 * ii * w * w
+    return ke
+
+
+@njit(cache=True)
 def timestep_estimate(B, C, A, WC, Wl, props):
     """Per-body, per-axis stiffness bound of physics.md 4.3 (without safety factor).
 

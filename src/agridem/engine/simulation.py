@@ -818,15 +818,7 @@ class Simulation:
 
     def _free_kinetic_energy(self) -> float:
         """Kinetic energy (full-step velocities) of the degrees of freedom that are not fixed."""
-        b = self.balls
-        bits = np.arange(3)
-        free_t = ((b.fixed[:, None] >> bits) & 1) == 0
-        free_r = ((b.fixed[:, None] >> (bits + 3)) & 1) == 0
-        v = b.vel - 0.5 * self.dt * b.accel
-        w = b.spin - 0.5 * self.dt * b.ang_accel
-        ke_t = 0.5 * ((v * v * free_t).sum(axis=1) / b.inv_mass).sum()
-        ke_r = 0.5 * ((w * w * free_r).sum(axis=1) / b.inv_inertia).sum()
-        return float(ke_t + ke_r)
+        return float(M.free_kinetic_energy(self.balls, self.dt))
 
     # ------------------------------------------------------------------ monitors
     def _loads(self) -> A.Active:
