@@ -77,7 +77,7 @@ def test_format_2_checkpoints_load_with_per_ball_energies(tmp_path):
     meta["format_version"] = 2
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
     # Spread each ball's sums over its pairs, as format 2 held them per pair.
-    pi = np.repeat(np.arange(sim.n_balls), np.diff(arrays["pairs.row_ptr"])).astype(np.int32)
+    pi = sim.pairs.pi
     arrays["pairs.pi"] = pi  # formats 1-4 stored it
     rows = np.bincount(pi, minlength=sim.n_balls)
     for name in ("e_slip", "e_dash"):

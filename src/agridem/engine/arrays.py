@@ -66,8 +66,13 @@ class Pairs(NamedTuple):
     def pi(self) -> np.ndarray:
         """End1 of every pair, (m,) int32, from ``row_ptr`` (not stored: the kernels walk
         the rows, and B1's settled 160,000-ball bed holds 754,000 candidates)."""
-        n = self.row_ptr.shape[0] - 1
-        return np.repeat(np.arange(max(n, 0), dtype=np.int32), np.diff(self.row_ptr))
+        return row_owners(self.row_ptr)
+
+
+def row_owners(row_ptr: np.ndarray) -> np.ndarray:
+    """The row of every entry of a CSR table (``row_ptr``: n + 1 offsets), int32."""
+    n = max(row_ptr.shape[0] - 1, 0)
+    return np.repeat(np.arange(n, dtype=np.int32), np.diff(row_ptr))
 
 
 class Active(NamedTuple):
@@ -192,9 +197,9 @@ def active_for(active: Active | None, n: int, m: int, keep_slots: bool = True) -
     """
     if active is not None and active.count.shape[0] == n and active.k.shape[0] >= m:
         return active
-    if not keep_slots:
-        return empty_active(n, m + m // 4)
     new = empty_active(n, m + m // 4)
+    if not keep_slots:
+        return new
     n0 = -1 if active is None else active.count.shape[0]
     na = 0 if n0 < 0 else int(active.ptr[n0])
     if 0 <= n0 <= n and na <= new.k.shape[0]:

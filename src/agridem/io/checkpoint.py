@@ -92,7 +92,7 @@ def _upgrade_pairs_v1(arrays: dict) -> None:
 def _upgrade_pairs_v2(arrays: dict) -> None:
     """Format 2 kept the ball-ball slip and dashpot energies per pair; sum them per end1."""
     n = arrays["balls.radius"].shape[0]
-    pi = np.repeat(np.arange(n), np.diff(arrays["pairs.row_ptr"]))
+    pi = A.row_owners(arrays["pairs.row_ptr"])
     for name in ("e_slip", "e_dash"):
         arrays[f"balls.{name}"] = np.bincount(pi, weights=arrays.pop(f"pairs.{name}"),
                                               minlength=n)
