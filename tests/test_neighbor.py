@@ -32,10 +32,39 @@ def test_in_place_remap_equals_a_gather():
         np.testing.assert_array_equal(buf[:m_new], expected)
 
 
+def test_moving_the_history_to_new_slots_equals_a_gather():
+    """The filter's in-place move (kernels.move_history): any increasing map from old
+    to new slots, with slots added and dropped; new slots start without history."""
+    from agridem.engine.arrays import HISTORY, empty_active
+    from agridem.engine.kernels import move_history
+
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        m_old, m_new = (int(x) for x in rng.integers(0, 40, size=2))
+        carried = int(rng.integers(0, min(m_old, m_new) + 1))
+        src = np.full(m_new, -1, np.int32)
+        src[np.sort(rng.choice(m_new, carried, replace=False))] = np.sort(
+            rng.choice(m_old, carried, replace=False))
+        act = empty_active(1, max(m_old, m_new) + int(rng.integers(0, 4)))
+        act.fs[:] = rng.random(act.fs.shape)
+        act.nold[:] = rng.random(act.nold.shape)
+        act.fn[:] = rng.random(act.fn.shape)
+        act.cflag[:] = rng.integers(1, 8, act.cflag.shape)
+        old = {name: getattr(act, name)[:m_old].copy() for name in HISTORY}
+        act.ptr[1] = m_new
+        act.col_idx[:m_new] = src
+        move_history(act)
+        for name in HISTORY:
+            expected = np.zeros((m_new,) + old[name].shape[1:], old[name].dtype)
+            expected[src >= 0] = old[name][src[src >= 0]]
+            np.testing.assert_array_equal(getattr(act, name)[:m_new], expected)
+
+
 def _state(sim):
     c = sim.pairs
-    return [sim.balls.pos, sim.balls.vel, sim.balls.spin, c.pi, c.pj, c.fs, c.fn, c.nold,
-            c.cflag, sim.pair_loads(), c.bstate, c.fbn, c.fbs, c.mbb, c.mbt, sim.balls.e_slip]
+    h = sim.pair_history()
+    return [sim.balls.pos, sim.balls.vel, sim.balls.spin, c.pi, c.pj, h["fs"], h["fn"], h["nold"],
+            h["cflag"], sim.pair_loads(), c.bstate, c.fbn, c.fbs, c.mbb, c.mbt, sim.balls.e_slip]
 
 
 @pytest.mark.parametrize("bonded", [False, True])
@@ -48,9 +77,12 @@ def test_builds_in_place_match_builds_into_new_arrays(bonded, monkeypatch):
     in_place = _shuffled_bed(bonded)
     copied = _shuffled_bed(bonded)
     builds = in_place.n_builds
-    fs_buffer = neighbor._capacity_buffer(in_place.pairs.fs)
+    history = in_place._active.fs
+    fbs_buffer = neighbor._capacity_buffer(in_place.pairs.fbs)
     in_place.rebuild_neighbours()
-    assert np.shares_memory(in_place.pairs.fs, fs_buffer)  # no second copy of the history
+    assert in_place._active.fs is history  # the contact history moves within its slots
+    if bonded:  # and the bonds within their buffers: no second copy of either
+        assert np.shares_memory(in_place.pairs.fbs, fbs_buffer)
     run(in_place)
     # The reference: every build writes the history into freshly allocated arrays.
     monkeypatch.setattr(neighbor, "_capacity_buffer", lambda a: a[:0])
@@ -115,16 +147,7 @@ def test_an_interrupted_build_keeps_the_table_or_says_it_is_lost(monkeypatch):
     for k, v in sim.pairs._asdict().items():
         np.testing.assert_array_equal(v, before[k])
     # Once it has: the run stops with a diagnosis and a consistent (empty) table.
-    calls = []
-
-    def fail_second(*args):
-        calls.append(1)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return carry(*args)
-
-    carry = neighbor._carry
-    monkeypatch.setattr(neighbor, "_carry", fail_second)
+    monkeypatch.setattr(neighbor, "carry_active", fail)
     with pytest.raises(SimulationError, match="reload the last checkpoint"):
         sim.rebuild_neighbours()
     assert len(sim.pairs.pi) == 0
@@ -167,7 +190,7 @@ def test_the_active_list_changes_no_bit(kind, active_skin, period, monkeypatch):
         a = filtered._active
         listed[a.k[:a.ptr[-1]]] = True
         assert listed.sum() < len(listed)
-        assert listed[filtered.pairs.cflag != 0].all()
+        assert listed[filtered.pair_history()["cflag"] != 0].all()
     with monkeypatch.context() as m:
         _every_candidate(m)
         reference = _bed(kind)

@@ -177,13 +177,14 @@ def test_the_cut_between_threads_changes_no_bit():
     sim = build_b1(2500)
     sim.run(3000)  # the bed has landed: contacts of every kind
     B, C, WC, Wl = sim.balls, sim.pairs, sim.wall_contacts, sim.walls
-    act = A.active_for(None, sim.n_balls, len(C.pj))
+    act = sim._active  # the slots hold the contact history
     K.filter_active(B, C, act, sim.props, float(sim._active_skin_range()[0]))
     nchunks = (sim.n_balls + K.CHUNK - 1) // K.CHUNK
-    saved = [a.copy() for a in B], [a.copy() for a in C], [a.copy() for a in WC]
+    saved = [a.copy() for a in B], [a.copy() for a in C], [a.copy() for a in WC], [
+        a.copy() for a in act]
     results = []
     for parts in ([0, nchunks], [0, 1, nchunks], [0, nchunks - 1, nchunks], [0, 3, 5, nchunks]):
-        for tup, keep in zip((B, C, WC), saved):
+        for tup, keep in zip((B, C, WC, act), saved):
             for a, s in zip(tup, keep):
                 a[...] = s
         parts = np.array(parts, np.int64)
@@ -191,7 +192,7 @@ def test_the_cut_between_threads_changes_no_bit():
         K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
                       K.one_ball_material(B.material))
         K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
-        results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, C.fs, act.load,
+        results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, act.fs, act.load,
                                            WC.force, chunk_max)])
     for other in results[1:]:
         for x, y in zip(results[0], other):
@@ -207,20 +208,19 @@ def test_the_one_material_shortcut_changes_no_bit(local_damping):
     B, C = sim.balls, sim.pairs
     one = K.one_ball_material(B.material)
     assert one == B.material[0]
-    act = A.active_for(None, sim.n_balls, len(C.pj))
+    act = sim._active  # the slots hold the contact history
     K.filter_active(B, C, act, sim.props, float(sim._active_skin_range()[0]))
     nchunks = (sim.n_balls + K.CHUNK - 1) // K.CHUNK
     parts = np.array([0, nchunks], np.int64)
-    saved = [a.copy() for a in B], [a.copy() for a in C], act.load.copy()
+    saved = [a.copy() for a in B], [a.copy() for a in C], [a.copy() for a in act]
     results = []
     for material in (one, -1):
-        for tup, keep in zip((B, C), saved[:2]):
+        for tup, keep in zip((B, C, act), saved):
             for a, s in zip(tup, keep):
                 a[...] = s
-        act.load[...] = saved[2]
         K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts, material)
-        results.append([a.copy() for a in (B.force, B.torque, B.e_slip, B.e_dash, C.fs, C.fn,
-                                           C.cflag, act.load)])
+        results.append([a.copy() for a in (B.force, B.torque, B.e_slip, B.e_dash, act.fs,
+                                           act.fn, act.cflag, act.load)])
     assert np.abs(results[0][0]).max() > 0
     for x, y in zip(*results):
         np.testing.assert_array_equal(x, y)

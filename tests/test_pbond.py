@@ -144,7 +144,7 @@ def test_broken_bond_never_reforms():
     assert sim.pairs.bstate[0] == BROKEN_TENSION
     sim.balls.vel[1] = [-1e-2, 0, 0]  # back into contact
     sim.run(800)
-    assert sim.pairs.fn[0] > 0.0  # a linear contact again ...
+    assert sim.pair_history()["fn"][0] > 0.0  # a linear contact again ...
     assert sim.pairs.bstate[0] == BROKEN_TENSION and sim.bond() == 0  # ... never rebonded
     assert sim.bond_counts()["intact"] == 0
     from agridem.engine.bonding import install_bonds

@@ -41,19 +41,16 @@ class Balls(NamedTuple):
 class Pairs(NamedTuple):
     """Ball-ball candidate pairs (end1 = ``i`` < end2 = ``j``), CSR by ``i``.
 
-    The history fields may be the leading rows of larger buffers: a neighbour
-    build rewrites them in place and grows into the room
-    (:func:`agridem.engine.neighbor.build_pairs`). The pairs' loads of the last
-    step are kept with the active candidates (:class:`Active`), the only pairs
-    that can carry one.
+    The linear contacts' history and their loads of the last step are kept with
+    the active candidates (:class:`Active`), the only pairs that can carry any:
+    a candidate holds only its end2 (and its bond, when bonds are in use). The
+    bond fields may be the leading rows of larger buffers: a neighbour build
+    rewrites them in place and grows into the room
+    (:func:`agridem.engine.neighbor.build_pairs`).
     """
 
     row_ptr: np.ndarray  # (n+1,) int64
     pj: np.ndarray  # (m,) int32
-    fs: np.ndarray  # (m, 3) shear force on end2
-    fn: np.ndarray  # (m,) linear normal force, compression positive
-    nold: np.ndarray  # (m, 3) normal of the previous step
-    cflag: np.ndarray  # (m,) uint8 contact flags (contact.F_*)
     # Parallel-bond state; length m when bonds are in use, else 0.
     bstate: np.ndarray  # (mb,) int8: 0 none, 1 broken tension, 2 broken shear, 3 bonded
     fbn: np.ndarray  # (mb,) bond normal force, tension positive
@@ -85,13 +82,18 @@ class Active(NamedTuple):
     Row ``i``'s slots are ``ptr[i]:ptr[i + 1]``, slot ``s`` is pair ``k[s]``; the
     slots of ball ``j`` as end2 are ``col_idx[col_ptr[j]:col_ptr[j + 1]]``, in
     ascending pair order, so forces are gathered in a fixed order whatever the
-    thread count. Only contacts and bonds carry a load, and every one of them is
-    active, so the loads live here rather than with all the candidates (B1's
-    falling bed lists a tenth to two fifths of them, its settled bed 55 %). The list is refreshed whenever the
-    cycle loop starts; a neighbour build carries it to the new table
-    (:func:`agridem.engine.neighbor.carry_active`), so the monitors read the last
-    step's loads between runs. The slot arrays have room for every candidate
-    (``np.zeros``: pages beyond the slots in use are never made resident).
+    thread count. Only contacts and bonds carry a load or a linear contact's
+    history, and every one of them is active, so both live here rather than with
+    all the candidates (B1's falling bed lists a tenth to two fifths of them, its
+    settled bed 61 %: at 160,000 balls the history of the candidates that are
+    not active took 17 MB). A slot whose ``cflag`` is 0 has no history (A-17: it
+    is reset when the contact opens). The list is refreshed whenever the cycle
+    loop starts, and the history moves with its pairs' slots
+    (:func:`agridem.engine.kernels.filter_active`); a neighbour build carries it
+    to the new table (:func:`agridem.engine.neighbor.carry_active`), so the
+    monitors read the last step's loads between runs. The slot arrays have room
+    for every candidate (``np.zeros``: pages beyond the slots in use are never
+    made resident).
     """
 
     count: np.ndarray  # (n,) int32 scratch: the filter's count per row, then the end2 index's
@@ -106,6 +108,16 @@ class Active(NamedTuple):
     col_ptr: np.ndarray  # (n+1,) int32
     col_idx: np.ndarray  # (>= m,) int32 slots, by end2
     offset: np.ndarray  # (n, 3) float32 p - p_build at the last filter
+    # The linear contact's history, per slot.
+    fs: np.ndarray  # (>= m, 3) shear force on end2
+    fn: np.ndarray  # (>= m,) linear normal force, compression positive
+    nold: np.ndarray  # (>= m, 3) normal of the previous step
+    cflag: np.ndarray  # (>= m,) uint8 contact flags (contact.F_*)
+
+
+# The per-slot contact history of :class:`Active`, which a neighbour build, a
+# filter, a renumbering and a checkpoint carry (everything else is rebuilt).
+HISTORY = ("fs", "fn", "nold", "cflag")
 
 
 class WallContacts(NamedTuple):
@@ -171,44 +183,71 @@ def empty_balls(n: int = 0) -> Balls:
 
 def empty_pairs(n: int, m: int = 0, bonds: bool = False) -> Pairs:
     mb = m if bonds else 0
-    return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros((m, 3)), np.zeros(m),
-                 np.zeros((m, 3)), np.zeros(m, np.uint8),
-                 np.zeros(mb, np.int8), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb),
-                 np.zeros((mb, 3)), np.zeros(mb))
+    return Pairs(np.zeros(n + 1, np.int64), np.zeros(m, np.int32), np.zeros(mb, np.int8),
+                 np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb), np.zeros((mb, 3)), np.zeros(mb))
 
 
 def empty_active(n: int, m: int) -> Active:
     """An active list of ``n`` rows with room for ``m`` candidates and no slot in use."""
     return Active(np.zeros(n, np.int32), np.zeros(m, np.uint8), np.zeros(n + 1, np.int32),
                   np.zeros(m, np.int32), np.zeros((m, 8)), np.zeros(n + 1, np.int32),
-                  np.zeros(m, np.int32), np.zeros((n, 3), np.float32))
+                  np.zeros(m, np.int32), np.zeros((n, 3), np.float32), np.zeros((m, 3)),
+                  np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8))
 
 
-def active_for(active: Active | None, n: int, m: int, keep_slots: bool = True) -> Active:
+def active_for(active: Active | dict | None, n: int, m: int,
+               keep_loads: bool = True) -> Active:
     """``active`` if it fits ``n`` balls and ``m`` pairs, else one with room for 25 %
-    more pairs (growth between builds then reuses it).
+    more pairs (growth between builds then reuses it), with the same slots and their
+    contact history; balls added since have no slot yet.
 
-    With ``keep_slots`` the new list has the same slots: the loads of the last step
-    survive the move, and balls added since have no slot yet. Without it the new
-    list is empty, for a caller that lists the slots afresh before anything reads
-    them (a cycle loop, :func:`agridem.engine.kernels.run_cycles`): the old list is
-    then not copied, so the two are never resident together (B1, 160,000 balls:
-    the copy raised the run's peak by 34 MB, 210 B per ball).
+    With ``keep_loads`` the loads of the last step and the end2 index move too (the
+    monitors read them between runs). Without them the new list holds what the
+    next filter reads (the slots and their history), for a caller that lists the
+    slots afresh before anything reads a load (a cycle loop,
+    :func:`agridem.engine.kernels.run_cycles`). ``active`` may be the list's fields
+    as a dict that nothing else holds: each old field is then released as soon as
+    it is copied, so the two lists are never resident together (B1, 160,000 balls:
+    holding both raised the run's peak by 34 MB, 210 B per ball).
     """
-    if active is not None and active.count.shape[0] == n and active.k.shape[0] >= m:
-        return active
+    owned = isinstance(active, dict)
+    fields = active if owned else (None if active is None else active._asdict())
+    if fields is not None and fields["count"].shape[0] == n and fields["k"].shape[0] >= m:
+        return Active(**fields) if owned else active
     new = empty_active(n, m + m // 4)
-    if not keep_slots:
+    if fields is None:
         return new
-    n0 = -1 if active is None else active.count.shape[0]
-    na = 0 if n0 < 0 else int(active.ptr[n0])
-    if 0 <= n0 <= n and na <= new.k.shape[0]:
-        for name in ("ptr", "col_ptr"):
-            getattr(new, name)[:n0 + 1] = getattr(active, name)
-            getattr(new, name)[n0 + 1:] = getattr(active, name)[n0]
-        for name in ("k", "load", "col_idx"):
-            getattr(new, name)[:na] = getattr(active, name)[:na]
+    n0 = fields["count"].shape[0]
+    na = int(fields["ptr"][n0])
+    carried = ("ptr", "k") + HISTORY + (("load", "col_ptr", "col_idx") if keep_loads else ())
+    if n0 > n or na > new.k.shape[0]:
+        carried = ()  # fewer balls: their numbers changed, and so did every pair's
+    for name in list(fields):
+        old = fields.pop(name) if owned else fields[name]
+        if name in carried:
+            dst = getattr(new, name)
+            if name in ("ptr", "col_ptr"):
+                dst[:n0 + 1] = old
+                dst[n0 + 1:] = old[n0]
+            else:
+                dst[:na] = old[:na]
+        del old
     return new
+
+
+def pair_history(pairs: Pairs, active: Active | None) -> dict[str, np.ndarray]:
+    """The contact history of every candidate pair (``pairs``'s order; zero for a
+    pair without a slot): ``fs`` (m, 3), ``fn`` (m,), ``nold`` (m, 3), ``cflag`` (m,)."""
+    m = pairs.pj.shape[0]
+    na = active_slots(active)
+    like = empty_active(0, 0)
+    out = {}
+    for name in HISTORY:
+        a = np.zeros((m,) + getattr(like, name).shape[1:], getattr(like, name).dtype)
+        if na:
+            a[active.k[:na]] = getattr(active, name)[:na]
+        out[name] = a
+    return out
 
 
 def active_slots(active: Active | None) -> int:

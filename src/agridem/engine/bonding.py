@@ -10,7 +10,8 @@ Python side around it:
 * :func:`bond_lines` - intact bonds as line segments for ParaView;
 * :class:`CrackLog` - a monitor that records where and when bonds break.
 
-Bonds are stored with the candidate pairs (``Pairs.bstate`` ...). A broken bond keeps
+Bonds are stored with the candidate pairs (``Pairs.bstate`` ...), and every intact
+bond has an active slot (which holds its linear part's history). A broken bond keeps
 its state while its pair stays in the candidate list; when the balls drift apart and
 the pair is dropped, the neighbour build moves its count into the simulation's
 ledger, so the counts are exact whatever happens to the pairs.
@@ -22,7 +23,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agridem.engine import arrays as A
 from agridem.engine.contact import F_NORMAL, MODEL_PBOND, P_MODEL
+from agridem.engine.neighbor import active_from_pairs
 from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION, UNBONDED
 from agridem.errors import ConfigError
 
@@ -132,9 +135,12 @@ def install_bonds(sim: Simulation, materials: list[str] | None = None, gap: floa
     c.fbs[new] = 0.0
     c.mbt[new] = 0.0
     c.mbb[new] = 0.0
-    fresh = new[(c.cflag[new] & F_NORMAL) == 0]
-    c.nold[fresh] = d[fresh] / dist[fresh, None]
-    c.cflag[fresh] |= F_NORMAL
+    # The history lives with the active slots: a new list holds the bonded pairs too.
+    history = A.pair_history(c, sim._active)
+    fresh = new[(history["cflag"][new] & F_NORMAL) == 0]
+    history["nold"][fresh] = d[fresh] / dist[fresh, None]
+    history["cflag"][fresh] |= F_NORMAL
+    sim._active = active_from_pairs(c, sim.pair_loads(), history)
     if sim.fixed_dt is None:
         sim._refresh_dt()
     return int(len(new))

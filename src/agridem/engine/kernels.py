@@ -131,21 +131,25 @@ def filter_active(B, C, A, props, active_skin):
     """Second level of the Verlet list: list, in every row, the candidates that can
     touch before some ball has moved ``active_skin / 2`` from where it is now.
 
-    A candidate is left out when it is not in contact (``cflag`` 0), not bonded,
-    and its gap beyond the reference gap exceeds ``active_skin``: until a ball
-    has moved that far, such a pair stays out of reach, and the pair pass would
-    only test its distance and store nothing, so leaving it out changes no bit of
-    the results. The kept candidates become the slots of :class:`~agridem.engine.
-    arrays.Active`, in ascending pair order, with the index by end2 (serial: it
-    is a counting sort). ``A.offset`` keeps every ball's displacement since the
-    build, as of this filter (``p - p_build`` is small, so float32 holds it to
-    1e-7 of the skin).
+    A candidate is left out when it is not in contact (no slot with a nonzero
+    ``cflag``), not bonded, and its gap beyond the reference gap exceeds
+    ``active_skin``: until a ball has moved that far, such a pair stays out of
+    reach, and the pair pass would only test its distance and store nothing, so
+    leaving it out changes no bit of the results. The kept candidates become the
+    slots of :class:`~agridem.engine.arrays.Active`, in ascending pair order; the
+    contact history moves from the old slots to the new ones (:func:`move_history`),
+    then the index by end2 is rebuilt (serial: it is a counting sort).
+    ``A.offset`` keeps every ball's displacement since the build, as of this filter
+    (``p - p_build`` is small, so float32 holds it to 1e-7 of the skin).
     """
     n = B.pos.shape[0]
     nchunks = (n + CHUNK - 1) // CHUNK
     for c in prange(nchunks):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
+    for c in prange(nchunks):
+        _slot_sources(C, A, c * CHUNK, min(n, (c + 1) * CHUNK))
+    move_history(A)
     for c in prange(nchunks):
         _fill_slots(C, A, c * CHUNK, min(n, (c + 1) * CHUNK))
     end2_index(C.pj, A)
@@ -158,6 +162,8 @@ def filter_active_serial(B, C, A, props, active_skin):
     for c in range((n + CHUNK - 1) // CHUNK):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
+    _slot_sources(C, A, 0, n)
+    move_history(A)
     _fill_slots(C, A, 0, n)
     end2_index(C.pj, A)
 
@@ -170,11 +176,13 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
     b_material = B.material
     c_row_ptr = C.row_ptr
     c_pj = C.pj
-    c_cflag = C.cflag
     c_bstate = C.bstate
     a_count = A.count
     a_keep = A.keep
     a_offset = A.offset
+    a_ptr = A.ptr
+    a_k = A.k
+    a_cflag = A.cflag
     has_bonds = c_bstate.shape[0] == c_pj.shape[0] and c_pj.shape[0] > 0
     keep_all = math.isinf(active_skin)
     for ii in range(r0, r1):
@@ -189,9 +197,15 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
         mi = b_material[i]
         base = c_row_ptr[i]
         cnt = 0
+        # The row's old slots, in pair order: a merge finds the contacts among them.
+        s = a_ptr[i]
+        s1 = a_ptr[i + 1]
         for kk in range(base, c_row_ptr[i + 1]):
             k = np.uint64(kk)
-            keep = keep_all or c_cflag[k] != 0 or (has_bonds and c_bstate[k] == BONDED)
+            while s < s1 and a_k[s] < kk:
+                s += 1
+            touching = s < s1 and a_k[s] == kk and a_cflag[s] != 0
+            keep = keep_all or touching or (has_bonds and c_bstate[k] == BONDED)
             if not keep:
                 j = np.uint32(c_pj[k])
                 reach = ri + b_radius[j] + props[mi, b_material[j], P_RGAP]
@@ -208,30 +222,91 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
 
 @njit(cache=True)
 def _slot_starts(A, n):
+    """The new slots' row starts; the old ones are kept in ``A.col_ptr`` (rebuilt
+    by :func:`end2_index` at the end of the filter) for :func:`_slot_sources`."""
     a_ptr = A.ptr
+    old = A.col_ptr
+    for i in range(n + 1):
+        old[i] = a_ptr[i]
     a_ptr[0] = 0
     for i in range(n):
         a_ptr[i + 1] = a_ptr[i] + A.count[i]
 
 
 @njit(cache=True)
+def _slot_sources(C, A, r0, r1):
+    """``A.col_idx[s]``: the old slot of new slot ``s`` when its pair was in contact
+    (``cflag`` nonzero), else -1 (the new slot starts without history)."""
+    c_row_ptr = C.row_ptr
+    a_keep = A.keep
+    a_ptr = A.ptr
+    a_old_ptr = A.col_ptr
+    a_k = A.k
+    a_cflag = A.cflag
+    src = A.col_idx
+    for i in range(r0, r1):
+        s = a_ptr[i]
+        so = a_old_ptr[i]
+        so1 = a_old_ptr[i + 1]
+        for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
+            if a_keep[np.uint64(kk)] != 0:
+                while so < so1 and a_k[so] < kk:
+                    so += 1
+                src[s] = so if so < so1 and a_k[so] == kk and a_cflag[so] != 0 else -1
+                s += 1
+
+
+@njit(cache=True)
+def move_history(A):
+    """Move the contact history to the new slots, in place: slot ``s`` takes old
+    slot ``A.col_idx[s]``'s (none where it is -1). Valid because both lists are
+    sorted by (i, j): slots that move down are copied in ascending order and slots
+    that move up in descending order, so neither pass overwrites a slot that the
+    other still has to read; new slots are cleared last."""
+    n = A.ptr.shape[0] - 1
+    m = A.ptr[n]
+    src = A.col_idx
+    fs = A.fs
+    fn = A.fn
+    nold = A.nold
+    cflag = A.cflag
+    for t in range(2 * m):
+        # t < m: ascending, the slots that move down; then descending, those that move up.
+        s = t if t < m else 2 * m - 1 - t
+        a = src[s]
+        if (a > s) if t < m else (0 <= a < s):
+            for d in range(3):
+                fs[s, d] = fs[a, d]
+                nold[s, d] = nold[a, d]
+            fn[s] = fn[a]
+            cflag[s] = cflag[a]
+    for s in range(m):
+        if src[s] < 0:
+            for d in range(3):
+                fs[s, d] = 0.0
+                nold[s, d] = 0.0
+            fn[s] = 0.0
+            cflag[s] = 0
+
+
+@njit(cache=True)
 def _fill_slots(C, A, r0, r1):
     """Rows ``r0:r1``'s kept candidates into their slots. A slot's load is zeroed
-    unless its pair is flagged in contact: the pair pass then writes it (the law's
+    unless it is flagged in contact: the pair pass then writes it (the law's
     result, or zero as the contact opens), so every gathered load is of this step."""
     c_row_ptr = C.row_ptr
-    c_cflag = C.cflag
     a_keep = A.keep
     a_ptr = A.ptr
     a_k = A.k
     a_load = A.load
+    a_cflag = A.cflag
     for i in range(r0, r1):
         s = a_ptr[i]
         for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
             k = np.uint64(kk)
             if a_keep[k] != 0:
                 a_k[s] = kk
-                if c_cflag[k] == 0:
+                if a_cflag[s] == 0:
                     for d in range(8):
                         a_load[s, d] = 0.0
                 s += 1
@@ -378,10 +453,6 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     b_force = B.force
     b_torque = B.torque
     c_pj = C.pj
-    c_fs = C.fs
-    c_fn = C.fn
-    c_nold = C.nold
-    c_cflag = C.cflag
     b_e_slip = B.e_slip
     b_e_dash = B.e_dash
     c_bstate = C.bstate
@@ -393,6 +464,10 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     a_ptr = A.ptr
     a_k = A.k
     a_load = A.load
+    a_fs = A.fs
+    a_fn = A.fn
+    a_nold = A.nold
+    a_cflag = A.cflag
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     g0 = gravity[0]
@@ -487,17 +562,17 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                 _block_props(S, nb, props, mi, mj)
             d2 = dx * dx + dy * dy + dz * dz
             bonded = has_bonds and c_bstate[k] == BONDED
-            flag = c_cflag[k]
+            flag = a_cflag[slot]
             touch = (((reach >= 0.0) & (d2 <= reach * reach)) | bonded) & (d2 != 0.0)
             S[_WAS_ACTIVE + nb] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
             S[_HAS_NORMAL + nb] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
-            S[_FSX + nb] = c_fs[k, 0]
-            S[_FSY + nb] = c_fs[k, 1]
-            S[_FSZ + nb] = c_fs[k, 2]
-            S[_FN0 + nb] = c_fn[k]
-            S[_NOX + nb] = c_nold[k, 0]
-            S[_NOY + nb] = c_nold[k, 1]
-            S[_NOZ + nb] = c_nold[k, 2]
+            S[_FSX + nb] = a_fs[slot, 0]
+            S[_FSY + nb] = a_fs[slot, 1]
+            S[_FSZ + nb] = a_fs[slot, 2]
+            S[_FN0 + nb] = a_fn[slot]
+            S[_NOX + nb] = a_nold[slot, 0]
+            S[_NOY + nb] = a_nold[slot, 1]
+            S[_NOZ + nb] = a_nold[slot, 2]
             S[_DX + nb] = dx
             S[_DY + nb] = dy
             S[_DZ + nb] = dz
@@ -525,12 +600,14 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
             nb += 1 if touch else 0
             if not touch and flag != 0:
                 # Beyond the reference gap an inactive contact carries nothing: its
-                # load record is zeroed once, when it opens (reset on opening, A-17:
-                # the next touch starts with no history), so it costs no stores after.
-                c_cflag[k] = 0
-                c_fn[k] = 0.0
+                # history and load record are zeroed once, when it opens (reset on
+                # opening, A-17: the next touch starts with no history, and a slot
+                # with no flag holds none), so it costs no stores after.
+                a_cflag[slot] = 0
+                a_fn[slot] = 0.0
                 for d in range(3):
-                    c_fs[k, d] = 0.0
+                    a_fs[slot, d] = 0.0
+                    a_nold[slot, d] = 0.0
                 for d in range(8):
                     a_load[slot, d] = 0.0
         # Sweep 2: geometry and the law, in vector instructions.
@@ -540,7 +617,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
             k = np.uint64(SK[s])
             sq = SQ[s]
             i = np.uint32(SI[s])
-            flag = c_cflag[k]
+            flag = a_cflag[sq]
             if O[_OGAP + s] <= S[_RGAP + s]:
                 flag = law_flag(flag, O[_SLIP + s] != 0.0)
                 sx = O[_OFSX + s]
@@ -556,7 +633,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                 # Within reach of the distance test, beyond the reference gap by
                 # round-off (or a bond stretched beyond it).
                 flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = law_open(
-                    flag, c_fs[k, 0], c_fs[k, 1], c_fs[k, 2], c_fn[k])
+                    flag, a_fs[sq, 0], a_fs[sq, 1], a_fs[sq, 2], a_fn[sq])
             nx = O[_ONX + s]
             ny = O[_ONY + s]
             nz = O[_ONZ + s]
@@ -597,10 +674,10 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                     fx += bx
                     fy += by
                     fz += bz
-            c_fs[k, 0] = sx
-            c_fs[k, 1] = sy
-            c_fs[k, 2] = sz
-            c_fn[k] = fn
+            a_fs[sq, 0] = sx
+            a_fs[sq, 1] = sy
+            a_fs[sq, 2] = sz
+            a_fn[sq] = fn
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
             cz = nx * fy - ny * fx
@@ -618,34 +695,36 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
             b_torque[i, 0] -= ai * cx
             b_torque[i, 1] -= ai * cy
             b_torque[i, 2] -= ai * cz
-            c_nold[k, 0] = nx
-            c_nold[k, 1] = ny
-            c_nold[k, 2] = nz
-            c_cflag[k] = flag | F_NORMAL
+            a_nold[sq, 0] = nx
+            a_nold[sq, 1] = ny
+            a_nold[sq, 2] = nz
+            a_cflag[sq] = flag | F_NORMAL
     if r1 > r0:
         b_e_slip[e_i] += e_slip_row
         b_e_dash[e_i] += e_dash_row
 
 
 @njit(cache=True)
-def _bond_moments(A, bstate, nold, mbt, mbb, i, tx, ty, tz):
+def _bond_moments(A, bstate, mbt, mbb, i, tx, ty, tz):
     """Add the bond moments of ball ``i``'s intact bonds to its torque (every
     intact bond is an active candidate).
 
     Mb is the moment on end2: end1 receives -Mb, end2 +Mb.
     """
+    nold = A.nold
     for s in range(A.ptr[i], A.ptr[i + 1]):
         k = np.uint64(A.k[s])
         if bstate[k] == BONDED:
-            tx -= mbt[k] * nold[k, 0] + mbb[k, 0]
-            ty -= mbt[k] * nold[k, 1] + mbb[k, 1]
-            tz -= mbt[k] * nold[k, 2] + mbb[k, 2]
+            tx -= mbt[k] * nold[s, 0] + mbb[k, 0]
+            ty -= mbt[k] * nold[s, 1] + mbb[k, 1]
+            tz -= mbt[k] * nold[s, 2] + mbb[k, 2]
     for q in range(A.col_ptr[i], A.col_ptr[i + 1]):
-        k = np.uint64(A.k[A.col_idx[q]])
+        s = A.col_idx[q]
+        k = np.uint64(A.k[s])
         if bstate[k] == BONDED:
-            tx += mbt[k] * nold[k, 0] + mbb[k, 0]
-            ty += mbt[k] * nold[k, 1] + mbb[k, 1]
-            tz += mbt[k] * nold[k, 2] + mbb[k, 2]
+            tx += mbt[k] * nold[s, 0] + mbb[k, 0]
+            ty += mbt[k] * nold[s, 1] + mbb[k, 1]
+            tz += mbt[k] * nold[s, 2] + mbb[k, 2]
     return tx, ty, tz
 
 
@@ -820,7 +899,6 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     a_col_ptr = A.col_ptr
     a_col_idx = A.col_idx
     a_load = A.load
-    c_nold = C.nold
     c_bstate = C.bstate
     c_mbt = C.mbt
     c_mbb = C.mbb
@@ -874,7 +952,7 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
             ty -= a * a_load[slot, 4]
             tz -= a * a_load[slot, 5]
         if has_moment:
-            tx, ty, tz = _bond_moments(A, c_bstate, c_nold, c_mbt, c_mbb, i, tx, ty, tz)
+            tx, ty, tz = _bond_moments(A, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]

@@ -18,7 +18,7 @@ from agridem.engine.pbond import BONDED, add_bond_stiffness, bond_energy
 def contact_force_stats(B, C, A, WC):
     """(sum of |F| over active contacts, pp contacts, wall contacts).
 
-    The loads are those of ``A``'s slots (:class:`~agridem.engine.arrays.Active`):
+    The contacts are ``A``'s slots (:class:`~agridem.engine.arrays.Active`):
     every contact and bond has one, so the pairs are summed in the same order as
     over the whole table.
     """
@@ -26,14 +26,11 @@ def contact_force_stats(B, C, A, WC):
     npp = 0
     npw = 0
     has_bonds = C.bstate.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0
-    for k in range(C.pj.shape[0]):
-        if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
-            npp += 1
     for s in range(A.ptr[A.ptr.shape[0] - 1]):
-        k = A.k[s]
-        if (C.cflag[k] & F_ACTIVE) or (has_bonds and C.bstate[k] == BONDED):
+        if (A.cflag[s] & F_ACTIVE) or (has_bonds and C.bstate[A.k[s]] == BONDED):
             f = A.load[s]
             total += math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+            npp += 1
     for k in range(WC.ball.shape[0]):
         if WC.keep[k] and (WC.cflag[k] & F_ACTIVE):
             f = WC.force[k]
@@ -82,17 +79,20 @@ def applied_force_stats(B, C, A, WC, gravity):
 
 
 @njit(cache=True)
-def strain_energy(B, C, WC, Wl, props):
+def strain_energy(B, C, A, WC, Wl, props):
+    """Strain energy stored in the contacts and bonds (``A``: the slots that hold the
+    contact history; every intact bond has one)."""
     e = 0.0
     has_bonds = C.bstate.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0
-    for i in range(C.row_ptr.shape[0] - 1):
-        for k in range(C.row_ptr[i], C.row_ptr[i + 1]):
+    for i in range(A.ptr.shape[0] - 1):
+        for s in range(A.ptr[i], A.ptr[i + 1]):
+            k = A.k[s]
             p = props[B.material[i], B.material[C.pj[k]]]
-            if C.cflag[k] & F_ACTIVE:
+            if A.cflag[s] & F_ACTIVE:
                 if p[P_KN] > 0.0:
-                    e += 0.5 * C.fn[k] ** 2 / p[P_KN]
+                    e += 0.5 * A.fn[s] ** 2 / p[P_KN]
                 if p[P_KS] > 0.0:
-                    e += 0.5 * (C.fs[k, 0] ** 2 + C.fs[k, 1] ** 2 + C.fs[k, 2] ** 2) / p[P_KS]
+                    e += 0.5 * (A.fs[s, 0] ** 2 + A.fs[s, 1] ** 2 + A.fs[s, 2] ** 2) / p[P_KS]
             if has_bonds and C.bstate[k] == BONDED:
                 e += bond_energy(p, B.radius[i], B.radius[C.pj[k]], C.fbn[k], C.fbs[k, 0],
                                  C.fbs[k, 1], C.fbs[k, 2], C.mbt[k], C.mbb[k, 0], C.mbb[k, 1],
@@ -163,15 +163,14 @@ def timestep_estimate(B, C, A, WC, Wl, props):
     # Every contact is an active slot (the arms are kept with the loads).
     for i in range(n):
         for s in range(A.ptr[i], A.ptr[i + 1]):
-            k = A.k[s]
-            if not (C.cflag[k] & F_ACTIVE):
+            if not (A.cflag[s] & F_ACTIVE):
                 continue
-            j = C.pj[k]
+            j = C.pj[A.k[s]]
             p = props[B.material[i], B.material[j]]
             kn = _eff(p[P_KN], p[3])
             ks = _eff(p[P_KS], p[4])
             for d in range(3):
-                nd2 = C.nold[k, d] ** 2
+                nd2 = A.nold[s, d] ** 2
                 t = kn * nd2 + ks * (1.0 - nd2)
                 kt[i, d] += t
                 kt[j, d] += t

@@ -318,10 +318,11 @@ def _copy_row(dst, b, src, a):
 @njit(cache=True)
 def carry_active(A, row_ptr, src):
     """Renumber the active slots for a new pair table, in place: a slot whose pair
-    left the list is dropped (it carried no load: contacts and bonds stay
-    candidates), the others keep their loads and order. ``src[k]`` is the old index
-    of new pair ``k``; both tables and the slots are sorted by (i, j), so each row
-    is a two-pointer merge."""
+    left the list is dropped (it carried no load and no history: contacts and
+    bonds stay candidates), the others keep their loads, history and order.
+    ``src[k]`` is the old index of new pair ``k``; both tables and the slots are
+    sorted by (i, j), so each row is a two-pointer merge, and a slot only ever
+    moves down."""
     n = row_ptr.shape[0] - 1
     w = 0
     for i in range(n):
@@ -338,34 +339,43 @@ def carry_active(A, row_ptr, src):
                 A.k[w] = k
                 for d in range(8):
                     A.load[w, d] = A.load[s, d]
+                for d in range(3):
+                    A.fs[w, d] = A.fs[s, d]
+                    A.nold[w, d] = A.nold[s, d]
+                A.fn[w] = A.fn[s]
+                A.cflag[w] = A.cflag[s]
                 w += 1
     A.ptr[n] = w
 
 
-def active_from_loads(pairs: Pairs, load: np.ndarray) -> Active:
-    """An active list for a table that has none yet (a restart, a renumbering): its
-    slots are the pairs flagged in contact, bonded or with a load (``load``: one
-    record per pair), which keep their loads. The next cycle loop lists the active
-    candidates afresh; until then the monitors read these loads."""
-    from agridem.engine.arrays import empty_active
+def active_from_pairs(pairs: Pairs, load: np.ndarray, history: dict) -> Active:
+    """An active list for a table that has none yet (a restart, a renumbering, new
+    bonds): its slots are the pairs flagged in contact, bonded or with a load
+    (``load``: one record per pair; ``history``: the contact history per pair, as
+    :func:`agridem.engine.arrays.pair_history` gives it), which keep both. The next
+    cycle loop lists the active candidates afresh; until then the monitors read
+    these loads."""
+    from agridem.engine.arrays import HISTORY, empty_active
 
     n = pairs.row_ptr.shape[0] - 1
     m = pairs.pj.shape[0]
     A = empty_active(n, m + m // 4)
-    held = np.any(load != 0.0, axis=1) | (pairs.cflag != 0)
+    held = np.any(load != 0.0, axis=1) | (history["cflag"] != 0)
     if pairs.bstate.shape[0] == m:
         held |= pairs.bstate == BONDED
     slots = np.flatnonzero(held)
     A.ptr[:] = np.searchsorted(slots, pairs.row_ptr)
     A.k[:len(slots)] = slots
     A.load[:len(slots)] = load[slots]
+    for name in HISTORY:
+        getattr(A, name)[:len(slots)] = history[name][slots]
     end2_index(pairs.pj, A)
     return A
 
 
-# History fields of the pair table, carried from the old table by ``_match_pairs``'s
-# source index (the rest, row_ptr and pj, is rebuilt).
-_HISTORY = ("fs", "fn", "nold", "cflag")
+# Bond fields of the pair table, carried from the old table by ``_match_pairs``'s
+# source index (the rest, row_ptr and pj, is rebuilt; the contact history moves
+# with the active slots, carry_active).
 _BOND_HISTORY = ("bstate", "fbn", "fbs", "mbt", "mbb", "e_bond_break")
 
 
@@ -374,12 +384,13 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
     """New candidate pair table with history carried over from ``old``.
 
     ``active``, the active list of ``old`` (or None), is carried to the new table in
-    place (:func:`carry_active`), with the loads of its slots.
+    place (:func:`carry_active`), with the loads and the contact history of its
+    slots.
 
     ``old`` may be the table's fields as a dict (``Pairs._asdict()``, nothing else
     holding them): the dict is then emptied field by field as the new table is
-    filled, and each history field is rewritten within its own buffer when that has
-    room (:func:`_carry`), so a build never holds two copies of the contact history.
+    filled, and each bond field is rewritten within its own buffer when that has
+    room (:func:`_carry`), so a build never holds two copies of the bonds.
     Returns the table and the energies and bond counts of the dropped contacts, per
     chunk of ``ROWS`` balls (each chunk is one task, so its row is written by one thread).
     """
@@ -421,15 +432,17 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
     src = np.empty(m, np.int32)
     _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj, src,
                  dropped)
+    # From here the contact history moves (the active slots are renumbered for the
+    # new table): the old table is no longer whole.
+    for name in ("row_ptr", "pj"):
+        del old[name]
     if active is not None and active.ptr.shape[0] == n + 1:
         carry_active(active, row_ptr, src)
         end2_index(pj, active)
-    for name in ("row_ptr", "pj"):
-        del old[name]
     new = {"row_ptr": row_ptr, "pj": pj}
-    for name in _HISTORY + _BOND_HISTORY:
+    for name in _BOND_HISTORY:
         field = old.pop(name)
-        if name in _HISTORY or bonds:
+        if bonds:
             new[name] = _carry(field, src)
         else:
             new[name] = np.zeros((0,) + field.shape[1:], field.dtype)

@@ -54,10 +54,10 @@ def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
     stay the lower number) has its end-dependent state mirrored: the shear
     force, normal, force on end2 and bond shear force and bending moment change
     sign, the arms swap, the twisting moment (about the flipped normal) and the
-    normal forces stay. The pairs' loads (``active``'s slots) are carried the same
-    way, into a new active list.
+    normal forces stay. The pairs' loads and contact history (``active``'s slots)
+    are carried the same way, into a new active list.
     """
-    from agridem.engine.neighbor import active_from_loads
+    from agridem.engine.neighbor import active_from_pairs
 
     n = len(order)
     new_id = np.empty(n, np.int64)
@@ -72,8 +72,9 @@ def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
     perm = np.lexsort((hi, lo))
     s = swap[:, None]
     fields = pairs._asdict()
-    fields["fs"] = np.where(s, -pairs.fs, pairs.fs)
-    fields["nold"] = np.where(s, -pairs.nold, pairs.nold)
+    history = A.pair_history(pairs, active)
+    for name in ("fs", "nold"):
+        history[name] = np.where(s, -history[name], history[name])
     load = A.pair_loads(pairs, active)
     load[swap, 0:3] *= -1.0
     load[swap, 6], load[swap, 7] = load[swap, 7], load[swap, 6]
@@ -92,4 +93,4 @@ def permute_state(balls: A.Balls, pairs: A.Pairs, wall_contacts: A.WallContacts,
     wf = {k: v[wperm] for k, v in wall_contacts._asdict().items() if k != "row_ptr"}
     wf["ball"] = wb[wperm].astype(np.int32)
     w = A.WallContacts(row_ptr=_csr(wf["ball"], n), **wf)
-    return b, p, w, active_from_loads(p, load[perm])
+    return b, p, w, active_from_pairs(p, load[perm], {k: v[perm] for k, v in history.items()})

@@ -613,7 +613,8 @@ class Simulation:
                 mbt=np.zeros(m), mbb=np.zeros((m, 3)), e_bond_break=np.zeros(m))
         margin = self._margin()
         if self._active is not None:
-            self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj))
+            self._active = A.active_for(self._release_active(), self.n_balls,
+                                        len(self.pairs.pj))
         # The old table goes in as a dict that the build empties field by field, and
         # nothing else holds it meanwhile: the old and new tables never coexist whole.
         old_pairs, self.pairs = self.pairs._asdict(), None
@@ -731,9 +732,9 @@ class Simulation:
                 if self._needs_build:
                     self._build()
                 # The cycle loop lists the slots afresh (run_cycles): a list that must grow
-                # is replaced, not copied.
-                self._active = A.active_for(self._active, self.n_balls, len(self.pairs.pj),
-                                            keep_slots=False)
+                # takes only the slots and their history, not the loads.
+                self._active = A.active_for(self._release_active(), self.n_balls,
+                                            len(self.pairs.pj), keep_loads=False)
                 done, status = run_cycles(self.balls, self.pairs, self._active,
                                           self.wall_contacts, self.walls, self.props,
                                           self.gravity, self.dt, self.skin,
@@ -820,6 +821,13 @@ class Simulation:
         """Kinetic energy (full-step velocities) of the degrees of freedom that are not fixed."""
         return float(M.free_kinetic_energy(self.balls, self.dt))
 
+    def _release_active(self) -> dict | None:
+        """The active list's fields, which nothing else then holds (for
+        :func:`~agridem.engine.arrays.active_for`, which releases each as it moves it)."""
+        fields = None if self._active is None else self._active._asdict()
+        self._active = None
+        return fields
+
     # ------------------------------------------------------------------ monitors
     def _loads(self) -> A.Active:
         """The active list that holds the pairs' loads of the last step (an empty one
@@ -833,6 +841,12 @@ class Simulation:
         order): force on end2 (0:3), n x force (3:6), arms from the centres of end1
         and end2 to the contact point (6:8); zero for a pair not in contact."""
         return A.pair_loads(self.pairs, self._loads())
+
+    def pair_history(self) -> dict[str, np.ndarray]:
+        """The contact history of every candidate pair (``pairs``'s order; zero for a
+        pair that is not in contact): shear force on end2 ``fs`` (m, 3), linear normal
+        force ``fn`` (m,), last step's normal ``nold`` (m, 3), flags ``cflag`` (m,)."""
+        return A.pair_history(self.pairs, self._loads())
 
     def _contact_force_mean(self) -> tuple[float, int, int]:
         total, npp, npw = M.contact_force_stats(self.balls, self.pairs, self._loads(),
@@ -921,7 +935,7 @@ class Simulation:
         """
         b, c, wc = self.balls, self.pairs, self.wall_contacts
         ke, pot = M.full_step_energies(b, self.gravity, self.dt)
-        strain = M.strain_energy(b, c, wc, self.walls, self.props)
+        strain = M.strain_energy(b, c, self._loads(), wc, self.walls, self.props)
         slip = self.ledger.slip + float(b.e_slip.sum()) + float(wc.e_slip.sum())
         dash = self.ledger.dashpot + float(b.e_dash.sum()) + float(wc.e_dash.sum())
         bond = self.ledger.bond_break + float(c.e_bond_break.sum())

@@ -21,7 +21,7 @@ import numpy as np
 from agridem._version import __version__
 from agridem.engine import arrays as A
 from agridem.engine.materials import Material
-from agridem.engine.neighbor import active_from_loads
+from agridem.engine.neighbor import active_from_pairs
 from agridem.engine.walls import Wall, WallSpec
 from agridem.errors import ConfigError
 
@@ -46,7 +46,11 @@ def save_checkpoint(sim, path) -> None:
         obj = getattr(sim, _ATTR[prefix])
         for name in cls._fields:
             arrays[f"{prefix}.{name}"] = getattr(obj, name)
+    # The loads and the contact history are kept per active slot in memory and stored
+    # per pair (the file layout of format 5, whatever the slots are at the moment).
     arrays["pairs.load"] = sim.pair_loads()
+    for name, values in A.pair_history(sim.pairs, sim._loads()).items():
+        arrays[f"pairs.{name}"] = values
     for k, spec in enumerate(sim.wall_specs):
         for field in ("piece_types", "geometry", "vertex_ids", "key_points", "center",
                       "mesh_vertices", "mesh_triangles"):
@@ -131,7 +135,8 @@ def load_checkpoint(path):
         for prefix, cls in _CONTAINERS:
             setattr(sim, _ATTR[prefix],
                     cls(*[arrays[f"{prefix}.{name}"].copy() for name in cls._fields]))
-        sim._active = active_from_loads(sim.pairs, arrays["pairs.load"])
+        sim._active = active_from_pairs(sim.pairs, arrays["pairs.load"],
+                                        {name: arrays[f"pairs.{name}"] for name in A.HISTORY})
         for k, w in enumerate(meta["walls"]):
             get = lambda f: data[f"spec{k}.{f}"].copy() if f"spec{k}.{f}" in data else None  # noqa: E731
             spec = WallSpec(w["name"], get("piece_types"), get("geometry"), get("vertex_ids"),

@@ -106,7 +106,7 @@ class _Trace:
         self.fbs.append(float(np.linalg.norm(c.fbs[0])))
         self.mbt.append(float(c.mbt[0]))
         self.mbb.append(float(np.linalg.norm(c.mbb[0])))
-        self.fn.append(float(c.fn[0]))
+        self.fn.append(float(sim.pair_history()["fn"][0]))
         self.state.append(int(c.bstate[0]))
 
     def last_intact(self) -> int:

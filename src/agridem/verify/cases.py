@@ -657,15 +657,15 @@ def case_history_rebuild() -> list[CaseResult]:
     ka, kb = _pair_index(a, 3, 4), _pair_index(b, 3, 4)
     wa, wb = _active_wall(a), _active_wall(b)
     shifted = (kb != k_before) and len(wb) == 1 and (int(wb[0]) != w_before)
-    same_pair = bool(np.array_equal(a.pairs.fs[ka], b.pairs.fs[kb])
-                     and a.pairs.fn[ka] == b.pairs.fn[kb])
+    ha, hb = a.pair_history(), b.pair_history()
+    same_pair = bool(np.array_equal(ha["fs"][ka], hb["fs"][kb]) and ha["fn"][ka] == hb["fn"][kb])
     same_wall = bool(len(wa) == len(wb) == 1
                      and np.array_equal(a.wall_contacts.fs[wa[0]], b.wall_contacts.fs[wb[0]])
                      and a.wall_contacts.fn[wa[0]] == b.wall_contacts.fn[wb[0]])
     # pos_build (positions at the last build) differs by construction.
     diff = [f for f, x, y in zip(a.balls._fields, a.balls, b.balls)
             if f != "pos_build" and not np.array_equal(x, y)]
-    fs_pair = float(np.linalg.norm(a.pairs.fs[ka]))
+    fs_pair = float(np.linalg.norm(ha["fs"][ka]))
     fs_wall = float(np.linalg.norm(a.wall_contacts.fs[wa[0]])) if len(wa) else 0.0
     builds = (getattr(a, "n_builds", 0), getattr(b, "n_builds", 0))
     # Bitwise: the rebuild only copies the stored state (no arithmetic).
@@ -707,8 +707,9 @@ def case_rigid_rotation() -> list[CaseResult]:
     sim.balls.vel[1] = (0.0, 1e-3, 5e-4)
     sim.run(20)
     k = _pair_index(sim, 0, 1)
-    fs0 = float(np.linalg.norm(sim.pairs.fs[k]))
-    fn0 = float(sim.pairs.fn[k])
+    h = sim.pair_history()
+    fs0 = float(np.linalg.norm(h["fs"][k]))
+    fn0 = float(h["fn"][k])
     x0 = sim.balls.pos.copy()
     c = x0.mean(axis=0)
     axis = np.array([0.3, 0.4, 1.0])
@@ -724,8 +725,9 @@ def case_rigid_rotation() -> list[CaseResult]:
         sim.balls.vel[:] = np.cross(W, p - c)
         sim.balls.spin[:] = W
         sim.run(1)
-        fs_mag.append(float(np.linalg.norm(sim.pairs.fs[k])))
-        fn.append(float(sim.pairs.fn[k]))
+        h = sim.pair_history()
+        fs_mag.append(float(np.linalg.norm(h["fs"][k])))
+        fn.append(float(h["fn"][k]))
     fs_mag = np.array(fs_mag)
     fn = np.array(fn)
     # Length-preserving rotation of the stored force: only rounding remains; the
@@ -772,7 +774,7 @@ def case_checkpoint_restart() -> list[CaseResult]:
     c.run(n)
     nbad, bad = _arrays_equal(a, c)
     same_pairs = (a.pairs.pi.shape == c.pairs.pi.shape
-                  and np.array_equal(a.pairs.fs, c.pairs.fs))
+                  and np.array_equal(a.pair_history()["fs"], c.pair_history()["fs"]))
     return [
         _abs("checkpoint_restart_ball_arrays", 0.0, nbad, 0.0,
              f"number of ball arrays that differ (bitwise); {n} + {n} steps, "
