@@ -6,11 +6,12 @@ feed it differ. Contact properties come from a material-pair table
 contact model is a set of columns plus a law, and the parallel-bond model adds
 its columns and a law that runs beside this one in the same loop.
 
-Per-contact state (arrays of the contact table, index ``k``; the law itself
-works on scalars and the loops load and store them):
-``fs[k]`` shear force on end2 (global vector in the contact plane),
-``fn[k]`` linear normal force (compression positive), ``nold[k]`` the normal of
-the previous step, ``cflag[k]`` bit flags. The law returns each step's slip and
+Per-contact state (arrays of the active slots for ball-ball contacts, of the
+wall-contact table for walls, index ``s``; the law itself works on scalars and
+the loops load and store them):
+``fs[s]`` shear force on end2 (global vector in the contact plane),
+``fn[s]`` linear normal force (compression positive), ``nold[s]`` the normal of
+the previous step, ``cflag[s]`` bit flags. The law returns each step's slip and
 dashpot dissipation; the loops accumulate them (per ball for ball-ball contacts,
 per contact for wall contacts).
 

@@ -137,8 +137,8 @@ def filter_active(B, C, A, props, active_skin):
     reach, and the pair pass would only test its distance and store nothing, so
     leaving it out changes no bit of the results. The kept candidates become the
     slots of :class:`~agridem.engine.arrays.Active`, in ascending pair order; the
-    contact history moves from the old slots to the new ones (:func:`move_history`),
-    then the index by end2 is rebuilt (serial: it is a counting sort).
+    contact history moves from the old slots to the new ones (:func:`move_history`,
+    serial), then the index by end2 is rebuilt (serial: it is a counting sort).
     ``A.offset`` keeps every ball's displacement since the build, as of this filter
     (``p - p_build`` is small, so float32 holds it to 1e-7 of the skin).
     """
@@ -148,10 +148,8 @@ def filter_active(B, C, A, props, active_skin):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
     for c in prange(nchunks):
-        _slot_sources(C, A, c * CHUNK, min(n, (c + 1) * CHUNK))
-    move_history(A)
-    for c in prange(nchunks):
         _fill_slots(C, A, c * CHUNK, min(n, (c + 1) * CHUNK))
+    move_history(A)
     end2_index(C.pj, A)
 
 
@@ -162,9 +160,8 @@ def filter_active_serial(B, C, A, props, active_skin):
     for c in range((n + CHUNK - 1) // CHUNK):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
-    _slot_sources(C, A, 0, n)
-    move_history(A)
     _fill_slots(C, A, 0, n)
+    move_history(A)
     end2_index(C.pj, A)
 
 
@@ -215,7 +212,8 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
                     dz = b_pos[j, 2] - zi
                     near = reach + active_skin
                     keep = dx * dx + dy * dy + dz * dz <= near * near
-            a_keep[k] = 1 if keep else 0
+            # 2: kept with its history (in contact), 1: kept without, 0: left out.
+            a_keep[k] = 2 if touching else (1 if keep else 0)
             cnt += 1 if keep else 0
         a_count[i] = cnt
 
@@ -223,7 +221,7 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
 @njit(cache=True)
 def _slot_starts(A, n):
     """The new slots' row starts; the old ones are kept in ``A.col_ptr`` (rebuilt
-    by :func:`end2_index` at the end of the filter) for :func:`_slot_sources`."""
+    by :func:`end2_index` at the end of the filter) for :func:`_fill_slots`."""
     a_ptr = A.ptr
     old = A.col_ptr
     for i in range(n + 1):
@@ -234,25 +232,38 @@ def _slot_starts(A, n):
 
 
 @njit(cache=True)
-def _slot_sources(C, A, r0, r1):
-    """``A.col_idx[s]``: the old slot of new slot ``s`` when its pair was in contact
-    (``cflag`` nonzero), else -1 (the new slot starts without history)."""
+def _fill_slots(C, A, r0, r1):
+    """Rows ``r0:r1``'s kept candidates into their new slots, and where each new
+    slot's history is: ``A.col_idx[s]``, the old slot of a pair in contact, else -1
+    (the slot starts without history, and its load is zeroed; a contact's load is
+    written by the pair pass: the law's result, or zero as the contact opens).
+    A row's contacts are its old slots with a nonzero ``cflag``, in pair order, so
+    the k-th contact kept is the row's k-th such old slot (the candidate table is
+    the one the old slots index)."""
     c_row_ptr = C.row_ptr
     a_keep = A.keep
     a_ptr = A.ptr
     a_old_ptr = A.col_ptr
     a_k = A.k
+    a_load = A.load
     a_cflag = A.cflag
     src = A.col_idx
     for i in range(r0, r1):
         s = a_ptr[i]
         so = a_old_ptr[i]
-        so1 = a_old_ptr[i + 1]
         for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
-            if a_keep[np.uint64(kk)] != 0:
-                while so < so1 and a_k[so] < kk:
+            kept = a_keep[np.uint64(kk)]
+            if kept != 0:
+                a_k[s] = kk
+                if kept == 2:
+                    while a_cflag[so] == 0:
+                        so += 1
+                    src[s] = so
                     so += 1
-                src[s] = so if so < so1 and a_k[so] == kk and a_cflag[so] != 0 else -1
+                else:
+                    src[s] = -1
+                    for d in range(8):
+                        a_load[s, d] = 0.0
                 s += 1
 
 
@@ -260,9 +271,10 @@ def _slot_sources(C, A, r0, r1):
 def move_history(A):
     """Move the contact history to the new slots, in place: slot ``s`` takes old
     slot ``A.col_idx[s]``'s (none where it is -1). Valid because both lists are
-    sorted by (i, j): slots that move down are copied in ascending order and slots
-    that move up in descending order, so neither pass overwrites a slot that the
-    other still has to read; new slots are cleared last."""
+    sorted by (i, j): slots that move down are copied in ascending order, then
+    slots that move up in descending order, so neither pass overwrites a slot that
+    the other still has to read; a new slot is cleared in the descending pass, once
+    nothing left to copy can read it."""
     n = A.ptr.shape[0] - 1
     m = A.ptr[n]
     src = A.col_idx
@@ -270,46 +282,28 @@ def move_history(A):
     fn = A.fn
     nold = A.nold
     cflag = A.cflag
-    for t in range(2 * m):
-        # t < m: ascending, the slots that move down; then descending, those that move up.
-        s = t if t < m else 2 * m - 1 - t
+    for s in range(m):
         a = src[s]
-        if (a > s) if t < m else (0 <= a < s):
+        if a > s:
             for d in range(3):
                 fs[s, d] = fs[a, d]
                 nold[s, d] = nold[a, d]
             fn[s] = fn[a]
             cflag[s] = cflag[a]
-    for s in range(m):
-        if src[s] < 0:
+    for s in range(m - 1, -1, -1):
+        a = src[s]
+        if a < 0:
             for d in range(3):
                 fs[s, d] = 0.0
                 nold[s, d] = 0.0
             fn[s] = 0.0
             cflag[s] = 0
-
-
-@njit(cache=True)
-def _fill_slots(C, A, r0, r1):
-    """Rows ``r0:r1``'s kept candidates into their slots. A slot's load is zeroed
-    unless it is flagged in contact: the pair pass then writes it (the law's
-    result, or zero as the contact opens), so every gathered load is of this step."""
-    c_row_ptr = C.row_ptr
-    a_keep = A.keep
-    a_ptr = A.ptr
-    a_k = A.k
-    a_load = A.load
-    a_cflag = A.cflag
-    for i in range(r0, r1):
-        s = a_ptr[i]
-        for kk in range(c_row_ptr[i], c_row_ptr[i + 1]):
-            k = np.uint64(kk)
-            if a_keep[k] != 0:
-                a_k[s] = kk
-                if a_cflag[s] == 0:
-                    for d in range(8):
-                        a_load[s, d] = 0.0
-                s += 1
+        elif a < s:
+            for d in range(3):
+                fs[s, d] = fs[a, d]
+                nold[s, d] = nold[a, d]
+            fn[s] = fn[a]
+            cflag[s] = cflag[a]
 
 
 @njit(cache=True)

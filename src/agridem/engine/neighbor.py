@@ -3,7 +3,8 @@
 A build bins the balls into a uniform grid of cells no smaller than the largest
 diameter plus the skin, lists every pair whose surface gap is below the skin
 (plus every pair still holding an intact bond), sorts each ball's row, and
-carries contact history across by a sorted merge of the old and new rows.
+carries the bonds and the active slots (which hold the contact history) across
+by a sorted merge of the old and new rows.
 Ball-wall candidates are found the same way, with mesh facets binned into
 their own grid. The cost is O(N) per build; builds happen only when some ball
 or wall has moved far enough to invalidate the list (the Verlet criterion in
