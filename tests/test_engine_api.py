@@ -119,6 +119,31 @@ def test_checkpoint_errors(tmp_path):
         Simulation.load_checkpoint(bad)
 
 
+def test_balls_added_between_runs_keep_the_contacts_history(tmp_path):
+    """The contacts' history lives with the active list (arrays.Active): balls added
+    between runs have no row in it yet, and the history must stay readable (monitors)
+    and be saved (a restart then continues bitwise)."""
+    from agridem.bench import build_b1
+
+    sim = build_b1(500)
+    sim.run(3000)  # a landed bed: contacts holding shear forces
+    before = sim.pair_history()
+    strain = sim.energy()["strain"]
+    assert np.abs(before["fs"]).max() > 0 and strain > 0
+    top = sim.balls.pos[:, 2].max() + 4 * sim.balls.radius.max()
+    sim.add_balls([[*sim.balls.pos[:, :2].mean(axis=0), top]], float(sim.balls.radius[0]), "grain")
+    after = sim.pair_history()
+    for name, values in before.items():
+        np.testing.assert_array_equal(after[name], values)
+    assert sim.energy()["strain"] == strain
+    sim.save_checkpoint(tmp_path / "added.npz")
+    restored = Simulation.load_checkpoint(tmp_path / "added.npz")
+    sim.run(300)
+    restored.run(300)
+    np.testing.assert_array_equal(restored.balls.pos, sim.balls.pos)
+    np.testing.assert_array_equal(restored.pair_history()["fs"], sim.pair_history()["fs"])
+
+
 def test_bad_configuration_names_the_field():
     with pytest.raises(ConfigError, match="dt = -1"):
         Simulation(dt=-1)

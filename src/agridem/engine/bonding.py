@@ -23,7 +23,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from agridem.engine import arrays as A
 from agridem.engine.contact import F_NORMAL, MODEL_PBOND, P_MODEL
 from agridem.engine.neighbor import active_from_pairs
 from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION, UNBONDED
@@ -136,7 +135,7 @@ def install_bonds(sim: Simulation, materials: list[str] | None = None, gap: floa
     c.mbt[new] = 0.0
     c.mbb[new] = 0.0
     # The history lives with the active slots: a new list holds the bonded pairs too.
-    history = A.pair_history(c, sim._active)
+    history = sim.pair_history()
     fresh = new[(history["cflag"][new] & F_NORMAL) == 0]
     history["nold"][fresh] = d[fresh] / dist[fresh, None]
     history["cflag"][fresh] |= F_NORMAL

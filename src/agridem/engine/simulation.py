@@ -830,10 +830,15 @@ class Simulation:
 
     # ------------------------------------------------------------------ monitors
     def _loads(self) -> A.Active:
-        """The active list that holds the pairs' loads of the last step (an empty one
-        before the first cycle)."""
-        if self._active is None or self._active.ptr.shape[0] != self.n_balls + 1:
+        """The active list that holds the pairs' loads of the last step and the
+        contacts' history (an empty one before the first cycle)."""
+        if self._active is None:
             return A.empty_active(self.n_balls, 0)
+        if self._active.ptr.shape[0] != self.n_balls + 1:
+            # Balls added since the last step: their rows have no slot yet, and the
+            # contacts' history must stay readable (monitors, checkpoints).
+            self._active = A.active_for(self._release_active(), self.n_balls,
+                                        len(self.pairs.pj))
         return self._active
 
     def pair_loads(self) -> np.ndarray:
