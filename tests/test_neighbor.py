@@ -141,7 +141,7 @@ def test_an_interrupted_build_keeps_the_table_or_says_it_is_lost(monkeypatch):
 
     # Before any history has moved: the old table is put back whole.
     with monkeypatch.context() as m:
-        m.setattr(neighbor, "_match_pairs", fail)
+        m.setattr(neighbor, "bin_balls", fail)
         with pytest.raises(KeyboardInterrupt):
             sim.rebuild_neighbours()
     for k, v in sim.pairs._asdict().items():

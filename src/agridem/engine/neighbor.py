@@ -317,13 +317,13 @@ def _copy_row(dst, b, src, a):
 
 
 @njit(cache=True)
-def carry_active(A, row_ptr, src):
+def carry_active(A, old_pj, row_ptr, pj):
     """Renumber the active slots for a new pair table, in place: a slot whose pair
     left the list is dropped (it carried no load and no history: contacts and
     bonds stay candidates), the others keep their loads, history and order.
-    ``src[k]`` is the old index of new pair ``k``; both tables and the slots are
-    sorted by (i, j), so each row is a two-pointer merge, and a slot only ever
-    moves down."""
+    ``old_pj``: end2 of the old table's pairs (which the slots index); both tables
+    and the slots are sorted by (i, j), so each row is a two-pointer merge on end2,
+    and a slot only ever moves down."""
     n = row_ptr.shape[0] - 1
     w = 0
     for i in range(n):
@@ -333,10 +333,10 @@ def carry_active(A, row_ptr, src):
         k = row_ptr[i]
         k1 = row_ptr[i + 1]
         for s in range(s0, s1):
-            a = A.k[s]
-            while k < k1 and src[k] < a:
+            j = old_pj[A.k[s]]
+            while k < k1 and pj[k] < j:
                 k += 1
-            if k < k1 and src[k] == a:
+            if k < k1 and pj[k] == j:
                 A.k[w] = k
                 for d in range(8):
                     A.load[w, d] = A.load[s, d]
@@ -430,16 +430,18 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
                    *old_rows, row_ptr, pj, scratch, counts)
         del order, cell_start
     del scratch, counts, old_rows
-    src = np.empty(m, np.int32)
-    _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj, src,
-                 dropped)
+    if bonds:  # the bonds move by a source index (the slots find their pairs themselves)
+        src = np.empty(m, np.int32)
+        _match_pairs(old["row_ptr"], old["pj"], old["bstate"], old["e_bond_break"], row_ptr, pj,
+                     src, dropped)
     # From here the contact history moves (the active slots are renumbered for the
     # new table): the old table is no longer whole.
-    for name in ("row_ptr", "pj"):
-        del old[name]
+    del old["row_ptr"]
+    old_pj = old.pop("pj")
     if active is not None and active.ptr.shape[0] == n + 1:
-        carry_active(active, row_ptr, src)
+        carry_active(active, old_pj, row_ptr, pj)
         end2_index(pj, active)
+    del old_pj
     new = {"row_ptr": row_ptr, "pj": pj}
     for name in _BOND_HISTORY:
         field = old.pop(name)
