@@ -275,35 +275,26 @@ def move_history(A):
     slots that move up in descending order, so neither pass overwrites a slot that
     the other still has to read; a new slot is cleared in the descending pass, once
     nothing left to copy can read it."""
-    n = A.ptr.shape[0] - 1
-    m = A.ptr[n]
+    m = A.ptr[A.ptr.shape[0] - 1]
     src = A.col_idx
-    fs = A.fs
-    fn = A.fn
-    nold = A.nold
-    cflag = A.cflag
-    for s in range(m):
+    fs, fn, nold, cflag = A.fs, A.fn, A.nold, A.cflag
+    for t in range(2 * m):
+        # t < m: ascending, the slots that move down; then descending, the rest.
+        down = t < m
+        s = t if down else 2 * m - 1 - t
         a = src[s]
-        if a > s:
+        if (a > s) if down else (0 <= a < s):
             for d in range(3):
                 fs[s, d] = fs[a, d]
                 nold[s, d] = nold[a, d]
             fn[s] = fn[a]
             cflag[s] = cflag[a]
-    for s in range(m - 1, -1, -1):
-        a = src[s]
-        if a < 0:
+        elif not down and a < 0:
             for d in range(3):
                 fs[s, d] = 0.0
                 nold[s, d] = 0.0
             fn[s] = 0.0
             cflag[s] = 0
-        elif a < s:
-            for d in range(3):
-                fs[s, d] = fs[a, d]
-                nold[s, d] = nold[a, d]
-            fn[s] = fn[a]
-            cflag[s] = cflag[a]
 
 
 @njit(cache=True)
