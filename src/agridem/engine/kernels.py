@@ -43,7 +43,16 @@ The block is small (32 contacts): 64 or 256 put the scratch columns at 512 B or
 2 KiB strides, where their loads and stores collide in the L1 cache (1.39 and
 3.2 ms). Python's error model puts a check before every division; numpy's, used
 in the hot loops, lets a division by zero give inf/nan, which the non-finite
-check at the end of the step reports.
+check at the end of the step reports. The hot loops read the ``(n, 3)`` and
+``(m, 8)`` arrays through flat views (row ``i`` starts at ``3 * i``): a 2-D index
+multiplies by the row stride, a run-time value that, with some forty arrays
+live, sits on the stack and is reloaded for every access; and every index is
+unsigned or of known range (the block column is ``nb & (PAIR_BLOCK - 1)``), since
+a signed one costs a compare and a conditional move for numpy's negative-index
+rule on every load and store (settled B1 bed, one thread, best of 25 x 60 steps:
+pair pass 1.40 -> 1.22 ms, ball pass 0.56 -> 0.47 ms, the same results to the
+bit). Software prefetch of the second ball's data or of the end2 records was
+measured and gave nothing.
 """
 from __future__ import annotations
 
@@ -427,16 +436,17 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     division cost more than the division, and non-finite positions stop the run.
     """
     # Local names for the arrays: numba then keeps their metadata in registers
-    # instead of re-reading it through the tuple after every store.
-    b_pos = B.pos
-    b_vel = B.vel
-    b_spin = B.spin
+    # instead of re-reading it through the tuple after every store; the (n, 3)
+    # arrays as flat views (module docstring).
+    b_pos = B.pos.reshape(-1)
+    b_vel = B.vel.reshape(-1)
+    b_spin = B.spin.reshape(-1)
     b_radius = B.radius
     b_inv_mass = B.inv_mass
     b_material = B.material
     b_mass = B.mass
-    b_force = B.force
-    b_torque = B.torque
+    b_force = B.force.reshape(-1)
+    b_torque = B.torque.reshape(-1)
     c_pj = C.pj
     b_e_slip = B.e_slip
     b_e_dash = B.e_dash
@@ -448,10 +458,10 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     c_e_bond_break = C.e_bond_break
     a_ptr = A.ptr
     a_k = A.k
-    a_load = A.load
-    a_fs = A.fs
+    a_load = A.load.reshape(-1)
+    a_fs = A.fs.reshape(-1)
     a_fn = A.fn
-    a_nold = A.nold
+    a_nold = A.nold.reshape(-1)
     a_cflag = A.cflag
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
@@ -460,8 +470,8 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     g2 = gravity[2]
     S = np.empty(_LAW_IN)
     O = np.empty(_LAW_OUT)
-    SK = np.empty(PAIR_BLOCK, np.int64)  # pair index
-    SQ = np.empty(PAIR_BLOCK, np.int64)  # slot
+    SK = np.empty(PAIR_BLOCK, np.uint64)  # pair index
+    SQ = np.empty(PAIR_BLOCK, np.uint32)  # slot
     SI = np.empty(PAIR_BLOCK, np.int64)  # row (end1)
     # Columns that are the same for every contact are written once (one material:
     # the properties; no dashpot: the masses, which the law then picks away; no
@@ -502,86 +512,89 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                 # additions a gather would use), and ball i's own data is loaded once.
                 i = np.uint32(ii)
                 mass_i = b_mass[i]
-                b_force[i, 0] = mass_i * g0
-                b_force[i, 1] = mass_i * g1
-                b_force[i, 2] = mass_i * g2
-                b_torque[i, 0] = 0.0
-                b_torque[i, 1] = 0.0
-                b_torque[i, 2] = 0.0
+                b_force[3 * i] = mass_i * g0
+                b_force[3 * i + 1] = mass_i * g1
+                b_force[3 * i + 2] = mass_i * g2
+                b_torque[3 * i] = 0.0
+                b_torque[3 * i + 1] = 0.0
+                b_torque[3 * i + 2] = 0.0
                 q = a_ptr[i]
                 q1 = a_ptr[i + 1]
                 if q == q1:
                     # Most rows of a loose or falling bed: nothing to list.
                     ii += 1
                     continue
-                xi = b_pos[i, 0]
-                yi = b_pos[i, 1]
-                zi = b_pos[i, 2]
+                xi = b_pos[3 * i]
+                yi = b_pos[3 * i + 1]
+                zi = b_pos[3 * i + 2]
                 ri = b_radius[i]
                 mi = np.uint32(b_material[i])
                 imi = b_inv_mass[i]
-                vi0 = b_vel[i, 0]
-                vi1 = b_vel[i, 1]
-                vi2 = b_vel[i, 2]
-                wi0 = b_spin[i, 0]
-                wi1 = b_spin[i, 1]
-                wi2 = b_spin[i, 2]
+                vi0 = b_vel[3 * i]
+                vi1 = b_vel[3 * i + 1]
+                vi2 = b_vel[3 * i + 2]
+                wi0 = b_spin[3 * i]
+                wi1 = b_spin[3 * i + 1]
+                wi2 = b_spin[3 * i + 2]
                 in_row = True
             if q == q1:
                 ii += 1
                 in_row = False
                 continue
-            slot = q
-            k = np.uint64(a_k[q])
+            slot = np.uint32(q)
+            # A column index known to lie in 0..PAIR_BLOCK-1 and an unsigned slot: no
+            # negative-index code on each of the block's stores and the slot's loads.
+            c = nb & (PAIR_BLOCK - 1)
+            k = np.uint64(a_k[slot])
             q += 1
             j = np.uint32(c_pj[k])
-            dx = b_pos[j, 0] - xi
-            dy = b_pos[j, 1] - yi
-            dz = b_pos[j, 2] - zi
+            dx = b_pos[3 * j] - xi
+            dy = b_pos[3 * j + 1] - yi
+            dz = b_pos[3 * j + 2] - zi
             rj = b_radius[j]
             if uniform:
                 reach = ri + rj + rgap_one
             else:
                 mj = np.uint32(b_material[j])
                 reach = ri + rj + props[mi, mj, P_RGAP]
-                _block_props(S, nb, props, mi, mj)
+                _block_props(S, c, props, mi, mj)
             d2 = dx * dx + dy * dy + dz * dz
             bonded = has_bonds and c_bstate[k] == BONDED
             flag = a_cflag[slot]
             touch = (((reach >= 0.0) & (d2 <= reach * reach)) | bonded) & (d2 != 0.0)
-            S[_WAS_ACTIVE + nb] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
-            S[_HAS_NORMAL + nb] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
-            S[_FSX + nb] = a_fs[slot, 0]
-            S[_FSY + nb] = a_fs[slot, 1]
-            S[_FSZ + nb] = a_fs[slot, 2]
-            S[_FN0 + nb] = a_fn[slot]
-            S[_NOX + nb] = a_nold[slot, 0]
-            S[_NOY + nb] = a_nold[slot, 1]
-            S[_NOZ + nb] = a_nold[slot, 2]
-            S[_DX + nb] = dx
-            S[_DY + nb] = dy
-            S[_DZ + nb] = dz
-            S[_R1 + nb] = ri
-            S[_R2 + nb] = rj
-            S[_V1X + nb] = vi0
-            S[_V1Y + nb] = vi1
-            S[_V1Z + nb] = vi2
-            S[_W1X + nb] = wi0
-            S[_W1Y + nb] = wi1
-            S[_W1Z + nb] = wi2
-            S[_V2X + nb] = b_vel[j, 0]
-            S[_V2Y + nb] = b_vel[j, 1]
-            S[_V2Z + nb] = b_vel[j, 2]
-            S[_W2X + nb] = b_spin[j, 0]
-            S[_W2Y + nb] = b_spin[j, 1]
-            S[_W2Z + nb] = b_spin[j, 2]
+            S[_WAS_ACTIVE + c] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
+            S[_HAS_NORMAL + c] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
+            S[_FSX + c] = a_fs[3 * slot]
+            S[_FSY + c] = a_fs[3 * slot + 1]
+            S[_FSZ + c] = a_fs[3 * slot + 2]
+            S[_FN0 + c] = a_fn[slot]
+            S[_NOX + c] = a_nold[3 * slot]
+            S[_NOY + c] = a_nold[3 * slot + 1]
+            S[_NOZ + c] = a_nold[3 * slot + 2]
+            S[_DX + c] = dx
+            S[_DY + c] = dy
+            S[_DZ + c] = dz
+            S[_R1 + c] = ri
+            S[_R2 + c] = rj
+            S[_V1X + c] = vi0
+            S[_V1Y + c] = vi1
+            S[_V1Z + c] = vi2
+            S[_W1X + c] = wi0
+            S[_W1Y + c] = wi1
+            S[_W1Z + c] = wi2
+            S[_V2X + c] = b_vel[3 * j]
+            S[_V2Y + c] = b_vel[3 * j + 1]
+            S[_V2Z + c] = b_vel[3 * j + 2]
+            S[_W2X + c] = b_spin[3 * j]
+            S[_W2Y + c] = b_spin[3 * j + 1]
+            S[_W2Z + c] = b_spin[3 * j + 2]
             if masses:
-                S[_IMS + nb] = imi + b_inv_mass[j]
+                S[_IMS + c] = imi + b_inv_mass[j]
             if has_bonds:
-                S[_BONDED + nb] = 1.0 if bonded else 0.0
-            SK[nb] = k
-            SQ[nb] = slot
-            SI[nb] = ii
+                S[_BONDED + c] = 1.0 if bonded else 0.0
+            SK[c] = k
+            SQ[c] = slot
+            SI[c] = ii
             nb += 1 if touch else 0
             if not touch and flag != 0:
                 # Beyond the reference gap an inactive contact carries nothing: its
@@ -591,10 +604,10 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                 a_cflag[slot] = 0
                 a_fn[slot] = 0.0
                 for d in range(3):
-                    a_fs[slot, d] = 0.0
-                    a_nold[slot, d] = 0.0
+                    a_fs[3 * slot + d] = 0.0
+                    a_nold[3 * slot + d] = 0.0
                 for d in range(8):
-                    a_load[slot, d] = 0.0
+                    a_load[8 * slot + d] = 0.0
         # Sweep 2: geometry and the law, in vector instructions.
         _law_sweep(S, O, nb, dt)
         # Sweep 3: the stores, the bonds, end1's share.
@@ -618,7 +631,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                 # Within reach of the distance test, beyond the reference gap by
                 # round-off (or a bond stretched beyond it).
                 flag, sx, sy, sz, fn, e_slip, e_dash, fx, fy, fz = law_open(
-                    flag, a_fs[sq, 0], a_fs[sq, 1], a_fs[sq, 2], a_fn[sq])
+                    flag, a_fs[3 * sq], a_fs[3 * sq + 1], a_fs[3 * sq + 2], a_fn[sq])
             nx = O[_ONX + s]
             ny = O[_ONY + s]
             nz = O[_ONZ + s]
@@ -659,30 +672,30 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                     fx += bx
                     fy += by
                     fz += bz
-            a_fs[sq, 0] = sx
-            a_fs[sq, 1] = sy
-            a_fs[sq, 2] = sz
+            a_fs[3 * sq] = sx
+            a_fs[3 * sq + 1] = sy
+            a_fs[3 * sq + 2] = sz
             a_fn[sq] = fn
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
             cz = nx * fy - ny * fx
-            a_load[sq, 0] = fx
-            a_load[sq, 1] = fy
-            a_load[sq, 2] = fz
-            a_load[sq, 3] = cx
-            a_load[sq, 4] = cy
-            a_load[sq, 5] = cz
-            a_load[sq, 6] = ai
-            a_load[sq, 7] = O[_OAJ + s]
-            b_force[i, 0] -= fx
-            b_force[i, 1] -= fy
-            b_force[i, 2] -= fz
-            b_torque[i, 0] -= ai * cx
-            b_torque[i, 1] -= ai * cy
-            b_torque[i, 2] -= ai * cz
-            a_nold[sq, 0] = nx
-            a_nold[sq, 1] = ny
-            a_nold[sq, 2] = nz
+            a_load[8 * sq] = fx
+            a_load[8 * sq + 1] = fy
+            a_load[8 * sq + 2] = fz
+            a_load[8 * sq + 3] = cx
+            a_load[8 * sq + 4] = cy
+            a_load[8 * sq + 5] = cz
+            a_load[8 * sq + 6] = ai
+            a_load[8 * sq + 7] = O[_OAJ + s]
+            b_force[3 * i] -= fx
+            b_force[3 * i + 1] -= fy
+            b_force[3 * i + 2] -= fz
+            b_torque[3 * i] -= ai * cx
+            b_torque[3 * i + 1] -= ai * cy
+            b_torque[3 * i + 2] -= ai * cz
+            a_nold[3 * sq] = nx
+            a_nold[3 * sq + 1] = ny
+            a_nold[3 * sq + 2] = nz
             a_cflag[sq] = flag | F_NORMAL
     if r1 > r0:
         b_e_slip[e_i] += e_slip_row
@@ -864,44 +877,45 @@ def advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     # Local names for the arrays: numba then keeps their metadata in registers
-    # instead of re-reading it through the tuple after every store.
-    b_pos = B.pos
-    b_vel = B.vel
-    b_spin = B.spin
-    b_force = B.force
-    b_torque = B.torque
-    b_accel = B.accel
-    b_ang_accel = B.ang_accel
+    # instead of re-reading it through the tuple after every store; the (n, 3)
+    # arrays as flat views (module docstring).
+    b_pos = B.pos.reshape(-1)
+    b_vel = B.vel.reshape(-1)
+    b_spin = B.spin.reshape(-1)
+    b_force = B.force.reshape(-1)
+    b_torque = B.torque.reshape(-1)
+    b_accel = B.accel.reshape(-1)
+    b_ang_accel = B.ang_accel.reshape(-1)
     b_radius = B.radius
     b_inv_mass = B.inv_mass
     b_inv_inertia = B.inv_inertia
     b_material = B.material
     b_fixed = B.fixed
     b_damping = B.damping
-    b_pos_build = B.pos_build
+    b_pos_build = B.pos_build.reshape(-1)
     b_e_damp = B.e_damp
-    a_offset = A.offset
+    a_offset = A.offset.reshape(-1)
     a_col_ptr = A.col_ptr
     a_col_idx = A.col_idx
-    a_load = A.load
+    a_load = A.load.reshape(-1)
     c_bstate = C.bstate
     c_mbt = C.mbt
     c_mbb = C.mbb
     w_row_ptr = WC.row_ptr
     w_piece = WC.piece
-    w_fs = WC.fs
+    w_fs = WC.fs.reshape(-1)
     w_fn = WC.fn
-    w_nold = WC.nold
+    w_nold = WC.nold.reshape(-1)
     w_cflag = WC.cflag
-    w_force = WC.force
+    w_force = WC.force.reshape(-1)
     w_arm = WC.arm
-    w_point = WC.point
+    w_point = WC.point.reshape(-1)
     w_e_slip = WC.e_slip
     w_e_dash = WC.e_dash
     w_e_work = WC.e_work
-    w_q = WC.q
+    w_q = WC.q.reshape(-1)
     w_gap = WC.gap
-    w_nrm = WC.nrm
+    w_nrm = WC.nrm.reshape(-1)
     w_feature = WC.feature
     w_keep = WC.keep
     w_ptype = Wl.ptype
@@ -913,51 +927,53 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     wl_center = Wl.center
     wl_velocity = Wl.velocity
     wl_spin = Wl.spin
-    n = b_pos.shape[0]
+    n = B.pos.shape[0]
     has_moment = c_mbb.shape[0] == C.pj.shape[0] and C.pj.shape[0] > 0
     dmax = 0.0
     bad = 0.0
     amax = 0.0
-    for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+    for ball in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+        i = np.uint32(ball)  # unsigned: no negative-index code on its loads and stores
         # Gravity and the pairs where i is end1 were summed by the pair pass; add the
         # pairs where it is end2 (+F, arm aj along -n).
-        fx = b_force[i, 0]
-        fy = b_force[i, 1]
-        fz = b_force[i, 2]
-        tx = b_torque[i, 0]
-        ty = b_torque[i, 1]
-        tz = b_torque[i, 2]
+        fx = b_force[3 * i]
+        fy = b_force[3 * i + 1]
+        fz = b_force[3 * i + 2]
+        tx = b_torque[3 * i]
+        ty = b_torque[3 * i + 1]
+        tz = b_torque[3 * i + 2]
         for q in range(a_col_ptr[i], a_col_ptr[i + 1]):
             slot = np.uint32(a_col_idx[q])
-            a = a_load[slot, 7]
-            fx += a_load[slot, 0]
-            fy += a_load[slot, 1]
-            fz += a_load[slot, 2]
-            tx -= a * a_load[slot, 3]
-            ty -= a * a_load[slot, 4]
-            tz -= a * a_load[slot, 5]
+            a = a_load[8 * slot + 7]
+            fx += a_load[8 * slot]
+            fy += a_load[8 * slot + 1]
+            fz += a_load[8 * slot + 2]
+            tx -= a * a_load[8 * slot + 3]
+            ty -= a * a_load[8 * slot + 4]
+            tz -= a * a_load[8 * slot + 5]
         if has_moment:
             tx, ty, tz = _bond_moments(A, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]
         if w1 > w0:
-            x = b_pos[i, 0]
-            y = b_pos[i, 1]
-            z = b_pos[i, 2]
+            x = b_pos[3 * i]
+            y = b_pos[3 * i + 1]
+            z = b_pos[3 * i + 2]
             r = b_radius[i]
             kept_facets = 0
             mi = np.uint32(b_material[i])
-            for k in range(w0, w1):
+            for wk in range(w0, w1):
+                k = np.uint32(wk)
                 pc = np.uint32(w_piece[k])
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
                     w_ptype[pc], piece_row(w_geom, pc), w_pflags[pc], x, y, z, r)
-                w_q[k, 0] = qx
-                w_q[k, 1] = qy
-                w_q[k, 2] = qz
-                w_nrm[k, 0] = nx
-                w_nrm[k, 1] = ny
-                w_nrm[k, 2] = nz
+                w_q[3 * k] = qx
+                w_q[3 * k + 1] = qy
+                w_q[3 * k + 2] = qz
+                w_nrm[3 * k] = nx
+                w_nrm[3 * k + 1] = ny
+                w_nrm[3 * k + 2] = nz
                 w_gap[k] = gap
                 w_feature[k] = feat if ok else -1
                 rgap = props[mi, wl_material[w_pwall[pc]], P_RGAP]
@@ -967,9 +983,10 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
             # With at most one facet in reach there is nothing to resolve: a facet that
             # would make an edge/vertex contact redundant is nearer, so it is in reach too.
             if kept_facets >= 2:
-                _resolve_facets(w_piece, w_feature, w_keep, w_cflag, w_q, w_fs, w_fn, w_nold,
+                _resolve_facets(w_piece, w_feature, w_keep, w_cflag, WC.q, WC.fs, w_fn, WC.nold,
                                 w_ptype, w_pwall, w_pvid, w0, w1, r)
-            for k in range(w0, w1):
+            for wk in range(w0, w1):
+                k = np.uint32(wk)
                 pc = np.uint32(w_piece[k])
                 w = np.uint32(w_pwall[pc])
                 pw = law_props(props, mi, wl_material[w])
@@ -978,26 +995,26 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                         w_cflag[k] = 0
                         w_fn[k] = 0.0
                         for d in range(3):
-                            w_fs[k, d] = 0.0
-                    w_force[k, 0] = 0.0
-                    w_force[k, 1] = 0.0
-                    w_force[k, 2] = 0.0
+                            w_fs[3 * k + d] = 0.0
+                    w_force[3 * k] = 0.0
+                    w_force[3 * k + 1] = 0.0
+                    w_force[3 * k + 2] = 0.0
                     w_arm[k] = 0.0
                     continue
-                nx = w_nrm[k, 0]
-                ny = w_nrm[k, 1]
-                nz = w_nrm[k, 2]
+                nx = w_nrm[3 * k]
+                ny = w_nrm[3 * k + 1]
+                nz = w_nrm[3 * k + 2]
                 gap = w_gap[k]
                 a = r + 0.5 * gap
                 cx = x + a * nx
                 cy = y + a * ny
                 cz = z + a * nz
-                w0x = b_spin[i, 0]
-                w0y = b_spin[i, 1]
-                w0z = b_spin[i, 2]
-                u1x = b_vel[i, 0] + a * (w0y * nz - w0z * ny)
-                u1y = b_vel[i, 1] + a * (w0z * nx - w0x * nz)
-                u1z = b_vel[i, 2] + a * (w0x * ny - w0y * nx)
+                w0x = b_spin[3 * i]
+                w0y = b_spin[3 * i + 1]
+                w0z = b_spin[3 * i + 2]
+                u1x = b_vel[3 * i] + a * (w0y * nz - w0z * ny)
+                u1y = b_vel[3 * i + 1] + a * (w0z * nx - w0x * nz)
+                u1z = b_vel[3 * i + 2] + a * (w0x * ny - w0y * nx)
                 # Velocity of the wall's material point at the contact point.
                 s0 = wl_spin[w, 0]
                 s1 = wl_spin[w, 1]
@@ -1010,27 +1027,27 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                 u2z = wl_velocity[w, 2] + s0 * rcy - s1 * rcx
                 twist = 0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt
                 flag, sx, sy, sz, fn, e_slip, e_dash, gx, gy, gz = linear_law(
-                    pw, w_cflag[k], w_fs[k, 0], w_fs[k, 1], w_fs[k, 2], w_fn[k], w_nold[k, 0],
-                    w_nold[k, 1], w_nold[k, 2], gap, nx, ny, nz, (u2x - u1x) * dt,
+                    pw, w_cflag[k], w_fs[3 * k], w_fs[3 * k + 1], w_fs[3 * k + 2], w_fn[k], w_nold[3 * k],
+                    w_nold[3 * k + 1], w_nold[3 * k + 2], gap, nx, ny, nz, (u2x - u1x) * dt,
                     (u2y - u1y) * dt, (u2z - u1z) * dt, twist, b_inv_mass[i], dt, False)
-                w_fs[k, 0] = sx
-                w_fs[k, 1] = sy
-                w_fs[k, 2] = sz
+                w_fs[3 * k] = sx
+                w_fs[3 * k + 1] = sy
+                w_fs[3 * k + 2] = sz
                 w_fn[k] = fn
                 w_e_slip[k] += e_slip
                 if e_dash != 0.0:
                     w_e_dash[k] += e_dash
-                w_nold[k, 0] = nx
-                w_nold[k, 1] = ny
-                w_nold[k, 2] = nz
+                w_nold[3 * k] = nx
+                w_nold[3 * k + 1] = ny
+                w_nold[3 * k + 2] = nz
                 w_cflag[k] = flag | F_NORMAL
-                w_force[k, 0] = gx
-                w_force[k, 1] = gy
-                w_force[k, 2] = gz
+                w_force[3 * k] = gx
+                w_force[3 * k + 1] = gy
+                w_force[3 * k + 2] = gz
                 w_arm[k] = a
-                w_point[k, 0] = cx
-                w_point[k, 1] = cy
-                w_point[k, 2] = cz
+                w_point[3 * k] = cx
+                w_point[3 * k + 1] = cy
+                w_point[3 * k + 2] = cz
                 w_e_work[k] -= (gx * u2x + gy * u2y + gz * u2z) * dt
                 fx -= gx
                 fy -= gy
@@ -1045,21 +1062,21 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
         im = b_inv_mass[i]
         ii = b_inv_inertia[i]
         fixed = b_fixed[i]
-        vx = b_vel[i, 0]
-        vy = b_vel[i, 1]
-        vz = b_vel[i, 2]
-        sx = b_spin[i, 0]
-        sy = b_spin[i, 1]
-        sz = b_spin[i, 2]
-        px = b_pos[i, 0]
-        py = b_pos[i, 1]
-        pz = b_pos[i, 2]
-        bx = b_pos_build[i, 0]
-        by = b_pos_build[i, 1]
-        bz = b_pos_build[i, 2]
-        ox = a_offset[i, 0]
-        oy = a_offset[i, 1]
-        oz = a_offset[i, 2]
+        vx = b_vel[3 * i]
+        vy = b_vel[3 * i + 1]
+        vz = b_vel[3 * i + 2]
+        sx = b_spin[3 * i]
+        sy = b_spin[3 * i + 1]
+        sz = b_spin[3 * i + 2]
+        px = b_pos[3 * i]
+        py = b_pos[3 * i + 1]
+        pz = b_pos[3 * i + 2]
+        bx = b_pos_build[3 * i]
+        by = b_pos_build[3 * i + 1]
+        bz = b_pos_build[3 * i + 2]
+        ox = a_offset[3 * i]
+        oy = a_offset[3 * i + 1]
+        oz = a_offset[3 * i + 2]
         ax, vx, e0 = _damped_kick(fx, vx, alpha, im, dt, (fixed & 1) != 0)
         wx, sx, e3 = _damped_kick(tx, sx, alpha, ii, dt, (fixed & 8) != 0)
         ay, vy, e1 = _damped_kick(fy, vy, alpha, im, dt, (fixed & 2) != 0)
@@ -1069,27 +1086,27 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
         px += dt * vx
         py += dt * vy
         pz += dt * vz
-        b_force[i, 0] = fx
-        b_force[i, 1] = fy
-        b_force[i, 2] = fz
-        b_torque[i, 0] = tx
-        b_torque[i, 1] = ty
-        b_torque[i, 2] = tz
-        b_accel[i, 0] = ax
-        b_accel[i, 1] = ay
-        b_accel[i, 2] = az
-        b_ang_accel[i, 0] = wx
-        b_ang_accel[i, 1] = wy
-        b_ang_accel[i, 2] = wz
-        b_vel[i, 0] = vx
-        b_vel[i, 1] = vy
-        b_vel[i, 2] = vz
-        b_spin[i, 0] = sx
-        b_spin[i, 1] = sy
-        b_spin[i, 2] = sz
-        b_pos[i, 0] = px
-        b_pos[i, 1] = py
-        b_pos[i, 2] = pz
+        b_force[3 * i] = fx
+        b_force[3 * i + 1] = fy
+        b_force[3 * i + 2] = fz
+        b_torque[3 * i] = tx
+        b_torque[3 * i + 1] = ty
+        b_torque[3 * i + 2] = tz
+        b_accel[3 * i] = ax
+        b_accel[3 * i + 1] = ay
+        b_accel[3 * i + 2] = az
+        b_ang_accel[3 * i] = wx
+        b_ang_accel[3 * i + 1] = wy
+        b_ang_accel[3 * i + 2] = wz
+        b_vel[3 * i] = vx
+        b_vel[3 * i + 1] = vy
+        b_vel[3 * i + 2] = vz
+        b_spin[3 * i] = sx
+        b_spin[3 * i + 1] = sy
+        b_spin[3 * i + 2] = sz
+        b_pos[3 * i] = px
+        b_pos[3 * i + 1] = py
+        b_pos[3 * i + 2] = pz
         b_e_damp[i] += ((e0 + e3) + (e1 + e4)) + (e2 + e5)
         ex = px - bx
         ey = py - by
