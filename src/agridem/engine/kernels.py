@@ -932,10 +932,16 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     dmax = 0.0
     bad = 0.0
     amax = 0.0
-    for ball in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+    lo = c * CHUNK
+    hi = min(n, (c + 1) * CHUNK)
+    # Gravity and the pairs where a ball is end1 were summed by the pair pass; add the
+    # pairs where it is end2 (+F, arm aj along -n), for the whole chunk first: the
+    # records were written in row order and are read here out of it, mostly from
+    # beyond the L2 cache, and in a loop this short the loads of many balls are in
+    # flight at once (inside the long per-ball loop below they came one ball at a
+    # time). Same sums in the same order.
+    for ball in range(lo, hi):
         i = np.uint32(ball)  # unsigned: no negative-index code on its loads and stores
-        # Gravity and the pairs where i is end1 were summed by the pair pass; add the
-        # pairs where it is end2 (+F, arm aj along -n).
         fx = b_force[3 * i]
         fy = b_force[3 * i + 1]
         fz = b_force[3 * i + 2]
@@ -953,6 +959,20 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
             tz -= a * a_load[8 * slot + 5]
         if has_moment:
             tx, ty, tz = _bond_moments(A, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
+        b_force[3 * i] = fx
+        b_force[3 * i + 1] = fy
+        b_force[3 * i + 2] = fz
+        b_torque[3 * i] = tx
+        b_torque[3 * i + 1] = ty
+        b_torque[3 * i + 2] = tz
+    for ball in range(lo, hi):
+        i = np.uint32(ball)
+        fx = b_force[3 * i]
+        fy = b_force[3 * i + 1]
+        fz = b_force[3 * i + 2]
+        tx = b_torque[3 * i]
+        ty = b_torque[3 * i + 1]
+        tz = b_torque[3 * i + 2]
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]
@@ -1027,9 +1047,10 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                 u2z = wl_velocity[w, 2] + s0 * rcy - s1 * rcx
                 twist = 0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt
                 flag, sx, sy, sz, fn, e_slip, e_dash, gx, gy, gz = linear_law(
-                    pw, w_cflag[k], w_fs[3 * k], w_fs[3 * k + 1], w_fs[3 * k + 2], w_fn[k], w_nold[3 * k],
-                    w_nold[3 * k + 1], w_nold[3 * k + 2], gap, nx, ny, nz, (u2x - u1x) * dt,
-                    (u2y - u1y) * dt, (u2z - u1z) * dt, twist, b_inv_mass[i], dt, False)
+                    pw, w_cflag[k], w_fs[3 * k], w_fs[3 * k + 1], w_fs[3 * k + 2], w_fn[k],
+                    w_nold[3 * k], w_nold[3 * k + 1], w_nold[3 * k + 2], gap, nx, ny, nz,
+                    (u2x - u1x) * dt, (u2y - u1y) * dt, (u2z - u1z) * dt, twist, b_inv_mass[i],
+                    dt, False)
                 w_fs[3 * k] = sx
                 w_fs[3 * k + 1] = sy
                 w_fs[3 * k + 2] = sz
