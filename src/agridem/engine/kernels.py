@@ -21,10 +21,10 @@ Python, and stops early when the Verlet list must be rebuilt.
 
 Writing fast numba here (measured, B1 settled bed): the laws are scalar
 functions (values in, values out) and the loops load and store the arrays
-themselves. An array handed to an inlined function, or a row view such as
-``props[a, b]``, costs atomic reference-count updates on every call; in the
-contact loop those cost more than the contact law (removing them took B1 from
-172 s to 111 s on one thread). Index with unsigned integers where the index
+themselves. A row view such as ``props[a, b]`` (and, with the numba of that
+time, an array handed to an inlined function) costs atomic reference-count
+updates on every call; in the contact loop those cost more than the contact law
+(removing them took B1 from 172 s to 111 s on one thread). Index with unsigned integers where the index
 comes from an array (no negative-index wraparound code), and unpack tuple
 fields into locals (fewer spills). Within a ball's work, load everything before
 storing anything: numba cannot tell that the arrays do not overlap, so a store
@@ -90,6 +90,25 @@ ACTIVE_GROW_BELOW = 8
 ACTIVE_SHRINK_AFTER = 32
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
+
+
+@njit(cache=True, inline="always")
+def _get3(a, i):
+    """Row ``i`` of the flat view ``a`` of an ``(n, 3)`` array.
+
+    Handing an array to these two inlined helpers costs nothing: numba prunes the
+    reference counting of an array that is only indexed (the compiled cycle holds
+    two atomic instructions in all, numba 0.68), unlike a row view such as ``a[i]``.
+    """
+    return a[3 * i], a[3 * i + 1], a[3 * i + 2]
+
+
+@njit(cache=True, inline="always")
+def _set3(a, i, x, y, z):
+    """Store ``(x, y, z)`` as row ``i`` of the flat view ``a`` of an ``(n, 3)`` array."""
+    a[3 * i] = x
+    a[3 * i + 1] = y
+    a[3 * i + 2] = z
 
 
 @njit(cache=True, parallel=True)
@@ -512,30 +531,20 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                 # additions a gather would use), and ball i's own data is loaded once.
                 i = np.uint32(ii)
                 mass_i = b_mass[i]
-                b_force[3 * i] = mass_i * g0
-                b_force[3 * i + 1] = mass_i * g1
-                b_force[3 * i + 2] = mass_i * g2
-                b_torque[3 * i] = 0.0
-                b_torque[3 * i + 1] = 0.0
-                b_torque[3 * i + 2] = 0.0
+                _set3(b_force, i, mass_i * g0, mass_i * g1, mass_i * g2)
+                _set3(b_torque, i, 0.0, 0.0, 0.0)
                 q = a_ptr[i]
                 q1 = a_ptr[i + 1]
                 if q == q1:
                     # Most rows of a loose or falling bed: nothing to list.
                     ii += 1
                     continue
-                xi = b_pos[3 * i]
-                yi = b_pos[3 * i + 1]
-                zi = b_pos[3 * i + 2]
+                xi, yi, zi = _get3(b_pos, i)
                 ri = b_radius[i]
                 mi = np.uint32(b_material[i])
                 imi = b_inv_mass[i]
-                vi0 = b_vel[3 * i]
-                vi1 = b_vel[3 * i + 1]
-                vi2 = b_vel[3 * i + 2]
-                wi0 = b_spin[3 * i]
-                wi1 = b_spin[3 * i + 1]
-                wi2 = b_spin[3 * i + 2]
+                vi0, vi1, vi2 = _get3(b_vel, i)
+                wi0, wi1, wi2 = _get3(b_spin, i)
                 in_row = True
             if q == q1:
                 ii += 1
@@ -672,9 +681,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
                     fx += bx
                     fy += by
                     fz += bz
-            a_fs[3 * sq] = sx
-            a_fs[3 * sq + 1] = sy
-            a_fs[3 * sq + 2] = sz
+            _set3(a_fs, sq, sx, sy, sz)
             a_fn[sq] = fn
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
@@ -693,9 +700,7 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
             b_torque[3 * i] -= ai * cx
             b_torque[3 * i + 1] -= ai * cy
             b_torque[3 * i + 2] -= ai * cz
-            a_nold[3 * sq] = nx
-            a_nold[3 * sq + 1] = ny
-            a_nold[3 * sq + 2] = nz
+            _set3(a_nold, sq, nx, ny, nz)
             a_cflag[sq] = flag | F_NORMAL
     if r1 > r0:
         b_e_slip[e_i] += e_slip_row
@@ -942,12 +947,8 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     # time). Same sums in the same order.
     for ball in range(lo, hi):
         i = np.uint32(ball)  # unsigned: no negative-index code on its loads and stores
-        fx = b_force[3 * i]
-        fy = b_force[3 * i + 1]
-        fz = b_force[3 * i + 2]
-        tx = b_torque[3 * i]
-        ty = b_torque[3 * i + 1]
-        tz = b_torque[3 * i + 2]
+        fx, fy, fz = _get3(b_force, i)
+        tx, ty, tz = _get3(b_torque, i)
         for q in range(a_col_ptr[i], a_col_ptr[i + 1]):
             slot = np.uint32(a_col_idx[q])
             a = a_load[8 * slot + 7]
@@ -959,27 +960,17 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
             tz -= a * a_load[8 * slot + 5]
         if has_moment:
             tx, ty, tz = _bond_moments(A, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
-        b_force[3 * i] = fx
-        b_force[3 * i + 1] = fy
-        b_force[3 * i + 2] = fz
-        b_torque[3 * i] = tx
-        b_torque[3 * i + 1] = ty
-        b_torque[3 * i + 2] = tz
+        _set3(b_force, i, fx, fy, fz)
+        _set3(b_torque, i, tx, ty, tz)
     for ball in range(lo, hi):
         i = np.uint32(ball)
-        fx = b_force[3 * i]
-        fy = b_force[3 * i + 1]
-        fz = b_force[3 * i + 2]
-        tx = b_torque[3 * i]
-        ty = b_torque[3 * i + 1]
-        tz = b_torque[3 * i + 2]
+        fx, fy, fz = _get3(b_force, i)
+        tx, ty, tz = _get3(b_torque, i)
         # Wall contacts of ball i.
         w0 = w_row_ptr[i]
         w1 = w_row_ptr[i + 1]
         if w1 > w0:
-            x = b_pos[3 * i]
-            y = b_pos[3 * i + 1]
-            z = b_pos[3 * i + 2]
+            x, y, z = _get3(b_pos, i)
             r = b_radius[i]
             kept_facets = 0
             mi = np.uint32(b_material[i])
@@ -988,12 +979,8 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                 pc = np.uint32(w_piece[k])
                 qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
                     w_ptype[pc], piece_row(w_geom, pc), w_pflags[pc], x, y, z, r)
-                w_q[3 * k] = qx
-                w_q[3 * k + 1] = qy
-                w_q[3 * k + 2] = qz
-                w_nrm[3 * k] = nx
-                w_nrm[3 * k + 1] = ny
-                w_nrm[3 * k + 2] = nz
+                _set3(w_q, k, qx, qy, qz)
+                _set3(w_nrm, k, nx, ny, nz)
                 w_gap[k] = gap
                 w_feature[k] = feat if ok else -1
                 rgap = props[mi, wl_material[w_pwall[pc]], P_RGAP]
@@ -1016,22 +1003,16 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                         w_fn[k] = 0.0
                         for d in range(3):
                             w_fs[3 * k + d] = 0.0
-                    w_force[3 * k] = 0.0
-                    w_force[3 * k + 1] = 0.0
-                    w_force[3 * k + 2] = 0.0
+                    _set3(w_force, k, 0.0, 0.0, 0.0)
                     w_arm[k] = 0.0
                     continue
-                nx = w_nrm[3 * k]
-                ny = w_nrm[3 * k + 1]
-                nz = w_nrm[3 * k + 2]
+                nx, ny, nz = _get3(w_nrm, k)
                 gap = w_gap[k]
                 a = r + 0.5 * gap
                 cx = x + a * nx
                 cy = y + a * ny
                 cz = z + a * nz
-                w0x = b_spin[3 * i]
-                w0y = b_spin[3 * i + 1]
-                w0z = b_spin[3 * i + 2]
+                w0x, w0y, w0z = _get3(b_spin, i)
                 u1x = b_vel[3 * i] + a * (w0y * nz - w0z * ny)
                 u1y = b_vel[3 * i + 1] + a * (w0z * nx - w0x * nz)
                 u1z = b_vel[3 * i + 2] + a * (w0x * ny - w0y * nx)
@@ -1051,24 +1032,16 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
                     w_nold[3 * k], w_nold[3 * k + 1], w_nold[3 * k + 2], gap, nx, ny, nz,
                     (u2x - u1x) * dt, (u2y - u1y) * dt, (u2z - u1z) * dt, twist, b_inv_mass[i],
                     dt, False)
-                w_fs[3 * k] = sx
-                w_fs[3 * k + 1] = sy
-                w_fs[3 * k + 2] = sz
+                _set3(w_fs, k, sx, sy, sz)
                 w_fn[k] = fn
                 w_e_slip[k] += e_slip
                 if e_dash != 0.0:
                     w_e_dash[k] += e_dash
-                w_nold[3 * k] = nx
-                w_nold[3 * k + 1] = ny
-                w_nold[3 * k + 2] = nz
+                _set3(w_nold, k, nx, ny, nz)
                 w_cflag[k] = flag | F_NORMAL
-                w_force[3 * k] = gx
-                w_force[3 * k + 1] = gy
-                w_force[3 * k + 2] = gz
+                _set3(w_force, k, gx, gy, gz)
                 w_arm[k] = a
-                w_point[3 * k] = cx
-                w_point[3 * k + 1] = cy
-                w_point[3 * k + 2] = cz
+                _set3(w_point, k, cx, cy, cz)
                 w_e_work[k] -= (gx * u2x + gy * u2y + gz * u2z) * dt
                 fx -= gx
                 fy -= gy
@@ -1083,21 +1056,11 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
         im = b_inv_mass[i]
         ii = b_inv_inertia[i]
         fixed = b_fixed[i]
-        vx = b_vel[3 * i]
-        vy = b_vel[3 * i + 1]
-        vz = b_vel[3 * i + 2]
-        sx = b_spin[3 * i]
-        sy = b_spin[3 * i + 1]
-        sz = b_spin[3 * i + 2]
-        px = b_pos[3 * i]
-        py = b_pos[3 * i + 1]
-        pz = b_pos[3 * i + 2]
-        bx = b_pos_build[3 * i]
-        by = b_pos_build[3 * i + 1]
-        bz = b_pos_build[3 * i + 2]
-        ox = a_offset[3 * i]
-        oy = a_offset[3 * i + 1]
-        oz = a_offset[3 * i + 2]
+        vx, vy, vz = _get3(b_vel, i)
+        sx, sy, sz = _get3(b_spin, i)
+        px, py, pz = _get3(b_pos, i)
+        bx, by, bz = _get3(b_pos_build, i)
+        ox, oy, oz = _get3(a_offset, i)
         ax, vx, e0 = _damped_kick(fx, vx, alpha, im, dt, (fixed & 1) != 0)
         wx, sx, e3 = _damped_kick(tx, sx, alpha, ii, dt, (fixed & 8) != 0)
         ay, vy, e1 = _damped_kick(fy, vy, alpha, im, dt, (fixed & 2) != 0)
@@ -1107,27 +1070,13 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
         px += dt * vx
         py += dt * vy
         pz += dt * vz
-        b_force[3 * i] = fx
-        b_force[3 * i + 1] = fy
-        b_force[3 * i + 2] = fz
-        b_torque[3 * i] = tx
-        b_torque[3 * i + 1] = ty
-        b_torque[3 * i + 2] = tz
-        b_accel[3 * i] = ax
-        b_accel[3 * i + 1] = ay
-        b_accel[3 * i + 2] = az
-        b_ang_accel[3 * i] = wx
-        b_ang_accel[3 * i + 1] = wy
-        b_ang_accel[3 * i + 2] = wz
-        b_vel[3 * i] = vx
-        b_vel[3 * i + 1] = vy
-        b_vel[3 * i + 2] = vz
-        b_spin[3 * i] = sx
-        b_spin[3 * i + 1] = sy
-        b_spin[3 * i + 2] = sz
-        b_pos[3 * i] = px
-        b_pos[3 * i + 1] = py
-        b_pos[3 * i + 2] = pz
+        _set3(b_force, i, fx, fy, fz)
+        _set3(b_torque, i, tx, ty, tz)
+        _set3(b_accel, i, ax, ay, az)
+        _set3(b_ang_accel, i, wx, wy, wz)
+        _set3(b_vel, i, vx, vy, vz)
+        _set3(b_spin, i, sx, sy, sz)
+        _set3(b_pos, i, px, py, pz)
         b_e_damp[i] += ((e0 + e3) + (e1 + e4)) + (e2 + e5)
         ex = px - bx
         ey = py - by
