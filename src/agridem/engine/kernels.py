@@ -24,8 +24,8 @@ functions (values in, values out) and the loops load and store the arrays
 themselves. A row view such as ``props[a, b]`` (and, with the numba of that
 time, an array handed to an inlined function) costs atomic reference-count
 updates on every call; in the contact loop those cost more than the contact law
-(removing them took B1 from 172 s to 111 s on one thread). Index with unsigned integers where the index
-comes from an array (no negative-index wraparound code), and unpack tuple
+(removing them took B1 from 172 s to 111 s on one thread). Index with unsigned
+integers where the index comes from an array (no negative-index wraparound code), and unpack tuple
 fields into locals (fewer spills). Within a ball's work, load everything before
 storing anything: numba cannot tell that the arrays do not overlap, so a store
 makes every later load wait for it (the integration became 2x cheaper). Do not
