@@ -19,6 +19,7 @@ Only calls agridem (stdlib only).  Examples:
   python3 benchmarks/scaling_b1.py
   python3 benchmarks/scaling_b1.py --sizes 2500,10000,40000 --steps 2000 --threads 2 --json s.json
   python3 benchmarks/scaling_b1.py --particle-steps 4e8    # steps = 4e8/N (>= --min-steps)
+  python3 benchmarks/scaling_b1.py --steps 3000 --repeat 3  # each N's fastest of three rounds
 """
 import argparse
 import json
@@ -30,6 +31,71 @@ import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from b1common import B1DIR, RAW_DIR, agridem_cmd, machine_info, run_measured, tail  # noqa: E402
+
+
+def _run_one(a, base, work, n, k):
+    """One `agridem bench b1` run at N = n (round k): its row for the table."""
+    steps = a.steps
+    if a.particle_steps:
+        steps = max(a.min_steps, int(round(a.particle_steps / n)))
+    rd = os.path.join(work, "N%d_r%d" % (n, k))
+    os.makedirs(rd)
+    # same initial state as the reference engines get, in case agridem reads it from the cwd
+    subprocess.run([sys.executable, os.path.join(B1DIR, "gen_b1.py"), str(n), "--outdir", rd],
+                   check=True, capture_output=True)
+    jf = os.path.join(rd, "agridem_b1.json")
+    cmd = base + ["bench", "b1", "--particles", str(n), "--steps", str(steps), "--threads", str(a.threads)]
+    if a.local_damping:
+        cmd.append("--local-damping")
+    cmd += ["--json", jf]
+    log = os.path.join(rd, "stdout.log")
+    rnd = " (round %d)" % (k + 1) if a.repeat > 1 else ""
+    print("scaling_b1: N=%d steps=%d T=%d%s ..." % (n, steps, a.threads, rnd), end="", flush=True)
+    res = run_measured(cmd, rd, log, env=dict(os.environ, OMP_NUM_THREADS=str(a.threads)),
+                       timeout=a.timeout)
+    name = "scaling_N%d_S%d_t%d%s%s" % (n, steps, a.threads, "_b1l" if a.local_damping else "",
+                                        "_r%d" % k if a.repeat > 1 else "")
+    shutil.copy(log, os.path.join(a.raw_dir, name + ".log"))
+    row = {"particles": n, "steps": steps, "threads": a.threads, "cmd": " ".join(cmd)}
+    row.update(res)
+    data = None
+    if os.path.exists(jf):
+        shutil.copy(jf, os.path.join(a.raw_dir, name + ".json"))
+        try:
+            with open(jf) as f:
+                data = json.load(f)
+        except ValueError:
+            data = None
+    if res["rc"] != 0 or not isinstance(data, dict):
+        row["status"] = "failed"
+        print(" FAILED (rc=%s)\n%s" % (res["rc"], tail(log, 10)), flush=True)
+        return row
+    row["status"] = "ok"
+    row["agridem_json"] = data
+    ps = data.get("particle_steps_per_s")
+    wall = data.get("wall_s")
+    if not ps and wall:
+        ps = n * steps / wall
+    row["particle_steps_per_s"] = ps
+    row["cost_per_particle_step_s"] = 1.0 / ps if ps else None
+    row["bytes_per_particle_raw"] = res["maxrss_kb"] * 1024.0 / n if res["maxrss_kb"] else None
+    print(" %.2f s, %.3e p-steps/s, peak RSS %.1f MiB" % (wall or float("nan"), ps or float("nan"),
+                                                         (res["maxrss_kb"] or 0) / 1024.0), flush=True)
+    return row
+
+
+def _fastest_per_n(rows):
+    """Keep each N's fastest successful run (all its rounds' loop times attached), in order of N."""
+    out = []
+    for n in sorted({r["particles"] for r in rows}):
+        runs = [r for r in rows if r["particles"] == n]
+        ok = [r for r in runs if r["status"] == "ok" and r.get("cost_per_particle_step_s")]
+        best = dict(min(ok, key=lambda r: r["cost_per_particle_step_s"]) if ok else runs[-1])
+        if len(runs) > 1:
+            best["repeats"] = len(runs)
+            best["wall_s_all"] = [(r.get("agridem_json") or {}).get("wall_s") for r in runs]
+        out.append(best)
+    return out
 
 
 def main(argv=None):
@@ -47,6 +113,9 @@ def main(argv=None):
     ap.add_argument("--json", help="write machine info and per-N results here")
     ap.add_argument("--raw-dir", default=RAW_DIR)
     ap.add_argument("--note", default=None)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run every N this many times, in rounds over the sizes, and keep each N's "
+                         "fastest run (short runs on a shared machine are noisy)")
     a = ap.parse_args(argv)
     sizes = [int(x) for x in a.sizes.split(",") if x.strip()]
     os.makedirs(a.raw_dir, exist_ok=True)
@@ -55,57 +124,19 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix="b1scal_")
     rows = []
     failed = False
-    for n in sizes:
-        steps = a.steps
-        if a.particle_steps:
-            steps = max(a.min_steps, int(round(a.particle_steps / n)))
-        rd = os.path.join(work, "N%d" % n)
-        os.makedirs(rd)
-        # same initial state as the reference engines get, in case agridem reads it from the cwd
-        subprocess.run([sys.executable, os.path.join(B1DIR, "gen_b1.py"), str(n), "--outdir", rd],
-                       check=True, capture_output=True)
-        jf = os.path.join(rd, "agridem_b1.json")
-        cmd = base + ["bench", "b1", "--particles", str(n), "--steps", str(steps), "--threads", str(a.threads)]
-        if a.local_damping:
-            cmd.append("--local-damping")
-        cmd += ["--json", jf]
-        log = os.path.join(rd, "stdout.log")
-        print("scaling_b1: N=%d steps=%d T=%d ..." % (n, steps, a.threads), end="", flush=True)
-        res = run_measured(cmd, rd, log, env=dict(os.environ, OMP_NUM_THREADS=str(a.threads)),
-                           timeout=a.timeout)
-        name = "scaling_N%d_S%d_t%d%s" % (n, steps, a.threads, "_b1l" if a.local_damping else "")
-        shutil.copy(log, os.path.join(a.raw_dir, name + ".log"))
-        row = {"particles": n, "steps": steps, "threads": a.threads, "cmd": " ".join(cmd)}
-        row.update(res)
-        data = None
-        if os.path.exists(jf):
-            shutil.copy(jf, os.path.join(a.raw_dir, name + ".json"))
-            try:
-                with open(jf) as f:
-                    data = json.load(f)
-            except ValueError:
-                data = None
-        if res["rc"] != 0 or not isinstance(data, dict):
-            row["status"] = "failed"
-            print(" FAILED (rc=%s)\n%s" % (res["rc"], tail(log, 10)), flush=True)
+    for k in range(max(1, a.repeat)):
+        for n in sizes:
+            row = _run_one(a, base, work, n, k)
             rows.append(row)
-            failed = True
-            if len(rows) == 1:
-                print("scaling_b1: first size failed; not trying larger N", flush=True)
-                break
+            if row["status"] != "ok":
+                failed = True
+                if k == 0 and n == sizes[0]:
+                    print("scaling_b1: first size failed; not trying larger N", flush=True)
+                    break
+        else:
             continue
-        row["status"] = "ok"
-        row["agridem_json"] = data
-        ps = data.get("particle_steps_per_s")
-        wall = data.get("wall_s")
-        if not ps and wall:
-            ps = n * steps / wall
-        row["particle_steps_per_s"] = ps
-        row["cost_per_particle_step_s"] = 1.0 / ps if ps else None
-        row["bytes_per_particle_raw"] = res["maxrss_kb"] * 1024.0 / n if res["maxrss_kb"] else None
-        print(" %.2f s, %.3e p-steps/s, peak RSS %.1f MiB" % (wall or float("nan"), ps or float("nan"),
-                                                             (res["maxrss_kb"] or 0) / 1024.0), flush=True)
-        rows.append(row)
+        break
+    rows = _fastest_per_n(rows)
 
     ok = [r for r in rows if r["status"] == "ok" and r.get("cost_per_particle_step_s")]
     print("\n%8s %7s %3s %10s %12s %14s %11s %10s" % ("N", "steps", "T", "wall s", "p-steps/s",
