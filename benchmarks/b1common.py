@@ -5,6 +5,7 @@ wall time and peak RSS (os.wait4 on the child, so the figure belongs to that run
 locating the agridem command line.
 """
 import datetime
+import json
 import os
 import platform
 import shlex
@@ -153,6 +154,16 @@ def agridem_cmd(user_cmd=None):
     if exe:
         return [exe]
     return [sys.executable, "-c", "import sys; from agridem.cli import main; sys.exit(main())"]
+
+
+def read_json(path):
+    """The JSON object an agridem run wrote at ``path``, or None (missing, unreadable, not an object)."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def tail(path, n=15):

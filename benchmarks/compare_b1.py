@@ -30,8 +30,8 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from b1common import (B1DIR, HERE, RAW_DIR, agridem_cmd, loadavg, machine_info, run_measured,  # noqa: E402
-                      tail, terminate_on_sigterm)
+from b1common import (B1DIR, HERE, RAW_DIR, agridem_cmd, loadavg, machine_info, read_json,  # noqa: E402
+                      run_measured, tail, terminate_on_sigterm)
 
 ENGINES = ("agridem", "liggghts", "yade")
 VARIANTS = ("b1", "b1l")
@@ -210,16 +210,10 @@ def run_agridem(rd, rec, args, log):
     res = run_measured(cmd, rd, log, env=env, timeout=args.timeout)
     rec["cmd"] = " ".join(cmd)
     rec.update(res)
-    data = None
-    if os.path.exists(jf):
-        try:
-            with open(jf) as f:
-                data = json.load(f)
-        except ValueError:
-            data = None
-    if res["rc"] != 0 or not isinstance(data, dict):
+    data = read_json(jf)
+    if res["rc"] != 0 or data is None:
         rec["status"] = "failed"
-        rec["reason"] = "rc=%s, json %s" % (res["rc"], "unreadable/missing" if data is None else "not a dict")
+        rec["reason"] = "rc=%s, json %s" % (res["rc"], "ok" if data is not None else "missing or not an object")
         return
     rec["agridem_json"] = data
     rec["loop_s"] = data.get("wall_s")

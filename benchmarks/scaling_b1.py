@@ -30,7 +30,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from b1common import B1DIR, RAW_DIR, agridem_cmd, machine_info, run_measured, tail  # noqa: E402
+from b1common import B1DIR, RAW_DIR, agridem_cmd, machine_info, read_json, run_measured, tail  # noqa: E402
 
 
 def _run_one(a, base, work, n, k):
@@ -58,15 +58,10 @@ def _run_one(a, base, work, n, k):
     shutil.copy(log, os.path.join(a.raw_dir, name + ".log"))
     row = {"particles": n, "steps": steps, "threads": a.threads, "cmd": " ".join(cmd)}
     row.update(res)
-    data = None
     if os.path.exists(jf):
         shutil.copy(jf, os.path.join(a.raw_dir, name + ".json"))
-        try:
-            with open(jf) as f:
-                data = json.load(f)
-        except ValueError:
-            data = None
-    if res["rc"] != 0 or not isinstance(data, dict):
+    data = read_json(jf)
+    if res["rc"] != 0 or data is None:
         row["status"] = "failed"
         print(" FAILED (rc=%s)\n%s" % (res["rc"], tail(log, 10)), flush=True)
         return row
