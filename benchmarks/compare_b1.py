@@ -213,7 +213,7 @@ def run_agridem(rd, rec, args, log):
     data = read_json(jf)
     if res["rc"] != 0 or data is None:
         rec["status"] = "failed"
-        rec["reason"] = "rc=%s, json %s" % (res["rc"], "ok" if data is not None else "missing or not an object")
+        rec["reason"] = "rc=%s, json %s" % (res["rc"], "read" if data is not None else "missing or not an object")
         return
     rec["agridem_json"] = data
     rec["loop_s"] = data.get("wall_s")

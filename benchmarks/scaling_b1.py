@@ -22,6 +22,7 @@ Only calls agridem (stdlib only).  Examples:
   python3 benchmarks/scaling_b1.py --steps 3000 --repeat 3  # each N's fastest of three rounds
 """
 import argparse
+import itertools
 import json
 import os
 import shutil
@@ -119,18 +120,14 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix="b1scal_")
     rows = []
     failed = False
-    for k in range(max(1, a.repeat)):
-        for n in sizes:
-            row = _run_one(a, base, work, n, k)
-            rows.append(row)
-            if row["status"] != "ok":
-                failed = True
-                if k == 0 and n == sizes[0]:
-                    print("scaling_b1: first size failed; not trying larger N", flush=True)
-                    break
-        else:
-            continue
-        break
+    for k, n in itertools.product(range(max(1, a.repeat)), sizes):
+        row = _run_one(a, base, work, n, k)
+        rows.append(row)
+        if row["status"] != "ok":
+            failed = True
+            if len(rows) == 1:
+                print("scaling_b1: first size failed; not trying larger N", flush=True)
+                break
     rows = _fastest_per_n(rows)
 
     ok = [r for r in rows if r["status"] == "ok" and r.get("cost_per_particle_step_s")]
