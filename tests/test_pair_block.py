@@ -173,7 +173,10 @@ def test_runs_of_chunks_cover_everything_once_and_share_the_work(work, nparts):
         assert abs(work[parts[p]:parts[p + 1]].sum() - share) <= work.max() + 1e-12
 
 
-def test_the_cut_between_threads_changes_no_bit():
+def test_the_cut_between_threads_and_the_fused_sweep_change_no_bit():
+    # The two passes (pair_forces, then advance_balls) are the reference order; the
+    # cycle's sweep (cycle_balls) advances each chunk right after its rows, and the
+    # balls that another run of chunks still reads (mark_late) after all of them.
     sim = build_b1(2500)
     sim.run(3000)  # the bed has landed: contacts of every kind
     B, C, WC, Wl = sim.balls, sim.pairs, sim.wall_contacts, sim.walls
@@ -182,21 +185,50 @@ def test_the_cut_between_threads_changes_no_bit():
     nchunks = (sim.n_balls + K.CHUNK - 1) // K.CHUNK
     saved = [a.copy() for a in B], [a.copy() for a in C], [a.copy() for a in WC], [
         a.copy() for a in act]
+    one = K.one_ball_material(B.material)
     results = []
+    late_counts = []
     for parts in ([0, nchunks], [0, 1, nchunks], [0, nchunks - 1, nchunks], [0, 3, 5, nchunks]):
-        for tup, keep in zip((B, C, WC, act), saved):
-            for a, s in zip(tup, keep):
-                a[...] = s
-        parts = np.array(parts, np.int64)
-        chunk_max = K.chunk_buffer(sim.n_balls)
-        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts,
-                      K.one_ball_material(B.material))
-        K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
-        results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, act.fs, act.load,
-                                           WC.force, chunk_max)])
+        for fused in (False, True):
+            for tup, keep in zip((B, C, WC, act), saved):
+                for a, s in zip(tup, keep):
+                    a[...] = s
+            parts = np.array(parts, np.int64)
+            chunk_max = K.chunk_buffer(sim.n_balls)
+            if fused:
+                late = np.empty(sim.n_balls, np.uint8)
+                K.mark_late(C, act, parts, late)
+                late_counts.append(int(late.sum()))
+                K.cycle_balls(B, C, act, WC, Wl, sim.props, sim.gravity, sim.dt, chunk_max,
+                              parts, one, late)
+            else:
+                K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts, one)
+                K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
+            results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, B.e_damp,
+                                               act.fs, act.load, WC.force, chunk_max)])
+    # One run of chunks has no late ball; the cuts through the landed bed have some.
+    assert late_counts[0] == 0 and late_counts[1] > 0 and late_counts[3] > 0
+    assert np.abs(results[0][1]).max() > 0
     for other in results[1:]:
         for x, y in zip(results[0], other):
             np.testing.assert_array_equal(x, y)
+
+
+def test_a_late_ball_is_end2_of_a_row_in_another_run_of_chunks():
+    sim = build_b1(2500)
+    sim.run(3000)
+    C, act = sim.pairs, sim._active
+    K.filter_active(sim.balls, C, act, sim.props, float(sim._active_skin_range()[0]))
+    n = sim.n_balls
+    parts = np.array([0, 4, (n + K.CHUNK - 1) // K.CHUNK], np.int64)
+    late = np.empty(n, np.uint8)
+    K.mark_late(C, act, parts, late)
+    owner = np.where(np.arange(n) // K.CHUNK < 4, 0, 1)
+    rows = np.repeat(np.arange(n), np.diff(act.ptr[:n + 1]))
+    ends = C.pj[act.k[:act.ptr[n]]]
+    expected = np.zeros(n, np.uint8)
+    expected[ends[owner[rows] != owner[ends]]] = 1
+    np.testing.assert_array_equal(late, expected)
 
 
 @pytest.mark.parametrize("local_damping", [False, True])  # with dashpots (B1), without (B1L)

@@ -1,23 +1,25 @@
 """The numba kernels of one DEM cycle (physics.md 4.1).
 
-A cycle is three passes over flat arrays:
+A cycle is, over flat arrays:
 
-1. :func:`pair_forces` - every ball's row of active candidate pairs (``i < j``;
-   :func:`filter_active` leaves out those that cannot touch before the next
-   filter), in parallel, in blocks of ``PAIR_BLOCK`` contacts: list the contacts,
-   then geometry, relative motion and the linear law for the whole block in vector
-   instructions, then the bonds and the stores; the pair's load (force, n x force,
-   arms) is stored once, as one record, and end1's share is summed, after gravity,
-   into ball ``i``.
-2. :func:`advance_balls` - every ball, in parallel: gather the pairs where it is
-   end2 in a fixed order, resolve and compute its wall contacts, apply local
-   damping, kick and drift. Each wall contact belongs to one ball, so nothing
-   is written by two threads and the result is independent of the thread count.
+1. the pair work (:func:`pair_forces`) - every ball's row of active candidate
+   pairs (``i < j``; :func:`filter_active` leaves out those that cannot touch
+   before the next filter), in blocks of ``PAIR_BLOCK`` contacts: list the
+   contacts, then geometry, relative motion and the linear law for the whole block
+   in vector instructions, then the bonds and the stores; the pair's load (force,
+   n x force, arms) is stored once, as one record, and end1's share is summed,
+   after gravity, into ball ``i``;
+2. the ball work (:func:`advance_balls`) - every ball: gather the pairs where it
+   is end2 in a fixed order, resolve and compute its wall contacts, apply local
+   damping, kick and drift. Each wall contact belongs to one ball, so nothing is
+   written by two threads and the result is independent of the thread count;
 3. :func:`advance_walls` - serial and small: sum the loads on every wall, run
    the servos, move the walls.
 
-:func:`run_cycles` strings these together for many steps without returning to
-Python, and stops early when the Verlet list must be rebuilt.
+The cycle runs 1 and 2 as one sweep, chunk by chunk (:func:`cycle_balls`); the
+two passes as written above are the reference order, which it reproduces to the
+bit. :func:`run_cycles` strings the cycles together for many steps without
+returning to Python, and stops early when the Verlet list must be rebuilt.
 
 Writing fast numba here (measured, B1 settled bed): the laws are scalar
 functions (values in, values out) and the loops load and store the arrays
@@ -127,14 +129,9 @@ def pair_forces(B, C, A, props, gravity, dt, parts, one_material):
     """
     n = B.pos.shape[0]
     for p in prange(parts.shape[0] - 1):
+        S, O, SK, SQ, SI = pair_scratch()
         _pair_rows(B, C, A, props, gravity, dt, min(n, parts[p] * CHUNK),
-                   min(n, parts[p + 1] * CHUNK), one_material)
-
-
-@njit(cache=True)
-def pair_forces_serial(B, C, A, props, gravity, dt, one_material):
-    """:func:`pair_forces` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    _pair_rows(B, C, A, props, gravity, dt, 0, B.pos.shape[0], one_material)
+                   min(n, parts[p + 1] * CHUNK), one_material, S, O, SK, SQ, SI)
 
 
 @njit(cache=True)
@@ -443,8 +440,16 @@ def _block_props(S, s, props, mi, mj):
     S[_LIN_MODE + s] = lin_mode
 
 
+@njit(cache=True)
+def pair_scratch():
+    """The pair pass's block (:func:`_pair_rows`): law inputs, law outputs, and each
+    column's pair index, slot and row."""
+    return (np.empty(_LAW_IN), np.empty(_LAW_OUT), np.empty(PAIR_BLOCK, np.uint64),
+            np.empty(PAIR_BLOCK, np.uint32), np.empty(PAIR_BLOCK, np.int64))
+
+
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
+def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material, S, O, SK, SQ, SI):
     """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
     a scalar sweep over the active candidates that lists the contacts (their state,
     properties and the two balls' data into the block), the geometry and the law over
@@ -487,11 +492,6 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material):
     g0 = gravity[0]
     g1 = gravity[1]
     g2 = gravity[2]
-    S = np.empty(_LAW_IN)
-    O = np.empty(_LAW_OUT)
-    SK = np.empty(PAIR_BLOCK, np.uint64)  # pair index
-    SQ = np.empty(PAIR_BLOCK, np.uint32)  # slot
-    SI = np.empty(PAIR_BLOCK, np.int64)  # row (end1)
     # Columns that are the same for every contact are written once (one material:
     # the properties; no dashpot: the masses, which the law then picks away; no
     # bonds: the bond flag).
@@ -866,21 +866,78 @@ def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, parts):
     :func:`filter_active`. Each thread takes one run of chunks, ``parts[p]:parts[p +
     1]`` (:func:`balance_parts`).
     """
+    every = np.zeros(B.pos.shape[0], np.uint8)
     for p in prange(parts.shape[0] - 1):
         for c in range(parts[p], parts[p + 1]):
-            _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
+            _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, every, 0)
+
+
+@njit(cache=True, parallel=True)
+def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material, late):
+    """:func:`pair_forces` and :func:`advance_balls` in one sweep, chunk by chunk.
+
+    Every pair ``(i, j)`` has ``i < j`` and sits in row ``i``, so once the rows of
+    balls ``0..j`` are done, ball ``j``'s loads are complete and no row still to
+    come reads it: the sweep advances each chunk right after its rows, while the
+    chunk's balls and the records of its end2 pairs (written a few rows earlier, in
+    a spatial numbering) are still in cache; done as two passes, the records of a
+    paper-size ring shear specimen (24,000 slots, 1.6 MB) come back from L3 or
+    memory. Each thread sweeps its run of chunks, ``parts[p]:parts[p + 1]``; a
+    ball with an end2 pair in another thread's rows (``late``, :func:`mark_late`)
+    is advanced after all the rows are done (phase 1), as that thread may still
+    read it. Every ball sees the same operations in the same order as in the two
+    passes, so the results are those of the two passes to the bit, whatever the
+    thread count.
+    """
+    nparts = parts.shape[0] - 1
+    for p in prange(nparts):
+        _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts[p], parts[p + 1],
+                      one_material, late)
+    if nparts > 1:
+        for p in prange(nparts):
+            for c in range(parts[p], parts[p + 1]):
+                _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 1)
 
 
 @njit(cache=True)
-def advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max):
-    """:func:`advance_balls` on the calling thread."""
+def cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material, late):
+    """:func:`cycle_balls` on the calling thread (small models, see ``SERIAL_BELOW``)."""
+    _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, 0, chunk_max.shape[0],
+                  one_material, late)
+
+
+@njit(cache=True)
+def _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one_material, late):
     n = B.pos.shape[0]
-    for c in range((n + CHUNK - 1) // CHUNK):
-        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c)
+    S, O, SK, SQ, SI = pair_scratch()
+    for c in range(c0, c1):
+        _pair_rows(B, C, A, props, gravity, dt, min(n, c * CHUNK), min(n, (c + 1) * CHUNK),
+                   one_material, S, O, SK, SQ, SI)
+        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 0)
+
+
+@njit(cache=True)
+def mark_late(C, A, parts, late):
+    """``late[j] = 1`` for every ball ``j`` that is end2 of an active slot in a row of
+    another run of chunks than its own (:func:`cycle_balls`), else 0."""
+    n = late.shape[0]
+    owner = np.empty(max(1, (n + CHUNK - 1) // CHUNK), np.int64)
+    for p in range(parts.shape[0] - 1):
+        for c in range(parts[p], parts[p + 1]):
+            owner[c] = p
+    late[:] = 0
+    for i in range(n):
+        pi = owner[i // CHUNK]
+        for s in range(A.ptr[i], A.ptr[i + 1]):
+            j = C.pj[np.uint64(A.k[s])]
+            if owner[j // CHUNK] != pi:
+                late[j] = 1
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
+def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase):
+    """:func:`advance_balls` for the balls ``i`` of chunk ``c`` with ``late[i] ==
+    phase`` (:func:`cycle_balls`); phase 1 merges its maxima into ``chunk_max[c]``."""
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store; the (n, 3)
     # arrays as flat views (module docstring).
@@ -945,8 +1002,14 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
     # beyond the L2 cache, and in a loop this short the loads of many balls are in
     # flight at once (inside the long per-ball loop below they came one ball at a
     # time). Same sums in the same order.
+    if phase != 0:
+        dmax = chunk_max[c, 0]
+        bad = chunk_max[c, 1]
+        amax = chunk_max[c, 2]
     for ball in range(lo, hi):
         i = np.uint32(ball)  # unsigned: no negative-index code on its loads and stores
+        if late[i] != phase:
+            continue
         fx, fy, fz = _get3(b_force, i)
         tx, ty, tz = _get3(b_torque, i)
         for q in range(a_col_ptr[i], a_col_ptr[i + 1]):
@@ -964,6 +1027,8 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c):
         _set3(b_torque, i, tx, ty, tz)
     for ball in range(lo, hi):
         i = np.uint32(ball)
+        if late[i] != phase:
+            continue
         fx, fy, fz = _get3(b_force, i)
         tx, ty, tz = _get3(b_torque, i)
         # Wall contacts of ball i.
@@ -1284,27 +1349,25 @@ def advance_walls(WC, Wl, B, props, dt):
 
 
 @njit(cache=True)
-def balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts):
-    """Cut the chunks into runs of about equal work, one per thread, for each pass.
+def balance_parts(B, C, A, WC, nchunks, parts):
+    """Cut the chunks into runs of about equal work, one per thread (:func:`cycle_balls`).
 
-    A thread of the static schedule takes one run, so a pass ends when the busiest
+    A thread of the static schedule takes one run, so the sweep ends when the busiest
     thread does: equal numbers of balls are not equal work (the bottom of a settled
     bed has more contacts than its top and all the floor contacts: on B1's settled
     bed the two halves of the pair pass took 1.02 and 0.79 ms). The pair pass costs
     about one unit per active candidate; the ball pass about one per ball, a third
-    per end2 record and three per wall candidate (measured on that bed). Results do
-    not depend on the cut: every chunk does the same work whichever thread runs it.
+    per end2 record and three per wall candidate (measured on that bed; a unit is
+    about 20 ns in both). Results do not depend on the cut: every chunk does the
+    same work whichever thread runs it.
     """
     n = B.pos.shape[0]
-    wp = np.zeros(nchunks)
-    wb = np.zeros(nchunks)
+    work = np.zeros(nchunks)
     for i in range(n):
-        c = i // CHUNK
-        wp[c] += (A.ptr[i + 1] - A.ptr[i]) + 0.1
-        wb[c] += (1.0 + (A.col_ptr[i + 1] - A.col_ptr[i]) / 3.0
-                  + 3.0 * (WC.row_ptr[i + 1] - WC.row_ptr[i]))
-    _cut(wp, pair_parts)
-    _cut(wb, ball_parts)
+        work[i // CHUNK] += ((A.ptr[i + 1] - A.ptr[i]) + 1.1
+                             + (A.col_ptr[i + 1] - A.col_ptr[i]) / 3.0
+                             + 3.0 * (WC.row_ptr[i + 1] - WC.row_ptr[i]))
+    _cut(work, parts)
 
 
 @njit(cache=True)
@@ -1354,11 +1417,11 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     refilter2 = (0.45 * skin2) ** 2
     since = 0
     nparts = max(1, threads)
-    pair_parts = np.empty(nparts + 1, np.int64)
-    ball_parts = np.empty(nparts + 1, np.int64)
+    parts = np.empty(nparts + 1, np.int64)
     one_material = one_ball_material(B.material)
-    pair_parts[0] = ball_parts[0] = 0
-    pair_parts[nparts] = ball_parts[nparts] = nchunks
+    parts[0] = 0
+    parts[nparts] = nchunks
+    late = np.zeros(B.pos.shape[0], np.uint8)
     stale = True
     for s in range(nsteps):
         if stale:
@@ -1369,13 +1432,14 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
             else:
                 filter_active(B, C, A, props, skin2)
                 if nparts > 1:
-                    balance_parts(B, C, A, WC, nchunks, pair_parts, ball_parts)
+                    balance_parts(B, C, A, WC, nchunks, parts)
+                    mark_late(C, A, parts, late)
         if serial:
-            pair_forces_serial(B, C, A, props, gravity, dt, one_material)
-            advance_balls_serial(B, C, A, WC, Wl, props, dt, chunk_max)
+            cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material,
+                               late)
         else:
-            pair_forces(B, C, A, props, gravity, dt, pair_parts, one_material)
-            advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, ball_parts)
+            cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material,
+                        late)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw

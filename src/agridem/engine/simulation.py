@@ -694,10 +694,13 @@ class Simulation:
             if the Verlet criterion fired: rebuild candidate lists, merge contact history
             if a cycle loop starts or a ball moved 0.45 active_skin since: list the active
                 candidates (in contact, bonded, or within active_skin of reach)
-            for every active candidate pair (parallel):  geometry at x^n, increments from
-                v^{n-1/2}, linear law (+ parallel bond) -> pair force
-            for every ball (parallel): gather pair forces in fixed order, wall contacts,
-                gravity, local damping, v^{n+1/2} = v^{n-1/2} + dt a, x^{n+1} = x^n + dt v^{n+1/2}
+            for every chunk of 256 balls (parallel: each thread a run of chunks):
+                for every active candidate pair (i, j) of the chunk's rows (i < j): geometry
+                    at x^n, increments from v^{n-1/2}, linear law (+ parallel bond) -> pair force
+                for every ball of the chunk (all its pairs are in rows <= its own, done):
+                    gather pair forces in fixed order, wall contacts, gravity, local damping,
+                    v^{n+1/2} = v^{n-1/2} + dt a, x^{n+1} = x^n + dt v^{n+1/2}
+                    (a ball that an earlier thread's rows still read: after all rows are done)
             for every wall: sum loads, servo updaters set the controlled velocity,
                 move the wall
             t += dt
