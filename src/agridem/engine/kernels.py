@@ -878,16 +878,14 @@ def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_mater
 
     Every pair ``(i, j)`` has ``i < j`` and sits in row ``i``, so once the rows of
     balls ``0..j`` are done, ball ``j``'s loads are complete and no row still to
-    come reads it: the sweep advances each chunk right after its rows, while the
-    chunk's balls and the records of its end2 pairs (written a few rows earlier, in
-    a spatial numbering) are still in cache; done as two passes, the records of a
-    paper-size ring shear specimen (24,000 slots, 1.6 MB) come back from L3 or
-    memory. Each thread sweeps its run of chunks, ``parts[p]:parts[p + 1]``; a
-    ball with an end2 pair in another thread's rows (``late``, :func:`mark_late`)
-    is advanced after all the rows are done (phase 1), as that thread may still
-    read it. Every ball sees the same operations in the same order as in the two
-    passes, so the results are those of the two passes to the bit, whatever the
-    thread count.
+    come reads it: the sweep advances each chunk right after its rows. Each thread
+    sweeps its run of chunks, ``parts[p]:parts[p + 1]``, so it works on its own
+    balls in both works; a ball with an end2 pair in another thread's rows
+    (``late``, :func:`mark_late`) is advanced after all the rows are done (phase 1),
+    as that thread may still read it. Every ball sees the same operations in the
+    same order as in the two passes, so the results are those of the two passes to
+    the bit, whatever the thread count. Measured (physics.md 9.4): the same speed on
+    one thread, 12-16 % less time per cycle on two.
     """
     nparts = parts.shape[0] - 1
     for p in prange(nparts):
