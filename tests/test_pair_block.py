@@ -200,12 +200,12 @@ def test_the_cut_between_threads_and_the_fused_sweep_change_no_bit():
                 K.mark_late(C, act, parts, late)
                 late_counts.append(int(late.sum()))
                 K.cycle_balls(B, C, act, WC, Wl, sim.props, sim.gravity, sim.dt, chunk_max,
-                              parts, one, late)
+                              parts, one, late, True)
             else:
                 K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts, one)
                 K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
-            results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.e_slip, B.e_damp,
-                                               act.fs, act.load, WC.force, chunk_max)])
+            results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.accel, B.e_slip,
+                                               B.e_damp, act.fs, act.load, WC.force, chunk_max)])
     # One run of chunks has no late ball; the cuts through the landed bed have some.
     assert late_counts[0] == 0 and late_counts[1] > 0 and late_counts[3] > 0
     assert np.abs(results[0][1]).max() > 0

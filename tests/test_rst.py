@@ -133,6 +133,8 @@ def test_outputs_written(flax_short):
     assert m["seed"] == 1 and m["version"] == s["version"]
     assert m["config"]["n_particles"] == 1210
     assert "machine" in m and "threads" in m and "git" in m and m["wall_s"] > 0
+    # A cached specimen names the code that prepared it (the cache key does not).
+    assert s["specimen_prepared_by"]["commit"] == m["git"]["commit"]
     # The curves DataFrame of the Python result holds all pressures.
     assert set(flax_short.curves.normal_stress_target_pa) == set(PRESSURES)
 

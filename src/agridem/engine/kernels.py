@@ -869,11 +869,12 @@ def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, parts):
     every = np.zeros(B.pos.shape[0], np.uint8)
     for p in prange(parts.shape[0] - 1):
         for c in range(parts[p], parts[p + 1]):
-            _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, every, 0)
+            _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, every, 0, True)
 
 
 @njit(cache=True, parallel=True)
-def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material, late):
+def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material, late,
+                accel):
     """:func:`pair_forces` and :func:`advance_balls` in one sweep, chunk by chunk.
 
     Every pair ``(i, j)`` has ``i < j`` and sits in row ``i``, so once the rows of
@@ -890,28 +891,30 @@ def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_mater
     nparts = parts.shape[0] - 1
     for p in prange(nparts):
         _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts[p], parts[p + 1],
-                      one_material, late)
+                      one_material, late, accel)
     if nparts > 1:
         for p in prange(nparts):
             for c in range(parts[p], parts[p + 1]):
-                _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 1)
+                _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 1, accel)
 
 
 @njit(cache=True)
-def cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material, late):
+def cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material, late,
+                       accel):
     """:func:`cycle_balls` on the calling thread (small models, see ``SERIAL_BELOW``)."""
     _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, 0, chunk_max.shape[0],
-                  one_material, late)
+                  one_material, late, accel)
 
 
 @njit(cache=True)
-def _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one_material, late):
+def _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one_material, late,
+                  accel):
     n = B.pos.shape[0]
     S, O, SK, SQ, SI = pair_scratch()
     for c in range(c0, c1):
         _pair_rows(B, C, A, props, gravity, dt, min(n, c * CHUNK), min(n, (c + 1) * CHUNK),
                    one_material, S, O, SK, SQ, SI)
-        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 0)
+        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 0, accel)
 
 
 @njit(cache=True)
@@ -933,9 +936,14 @@ def mark_late(C, A, parts, late):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase):
+def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase, accel):
     """:func:`advance_balls` for the balls ``i`` of chunk ``c`` with ``late[i] ==
-    phase`` (:func:`cycle_balls`); phase 1 merges its maxima into ``chunk_max[c]``."""
+    phase`` (:func:`cycle_balls`); phase 1 merges its maxima into ``chunk_max[c]``.
+
+    ``accel``: store the accelerations. Nothing in the cycle reads them, only Python
+    between cycle loops (the energy ledger's whole-step velocities, monitors), so
+    :func:`run_cycles` stores them on its last cycle only: 48 bytes a ball written
+    per cycle less, which counts where the balls do not fit the caches."""
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store; the (n, 3)
     # arrays as flat views (module docstring).
@@ -1135,8 +1143,9 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase):
         pz += dt * vz
         _set3(b_force, i, fx, fy, fz)
         _set3(b_torque, i, tx, ty, tz)
-        _set3(b_accel, i, ax, ay, az)
-        _set3(b_ang_accel, i, wx, wy, wz)
+        if accel:
+            _set3(b_accel, i, ax, ay, az)
+            _set3(b_ang_accel, i, wx, wy, wz)
         _set3(b_vel, i, vx, vy, vz)
         _set3(b_spin, i, sx, sy, sz)
         _set3(b_pos, i, px, py, pz)
@@ -1404,6 +1413,9 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     since the last build between calls. ``threads``: numba's thread count, one run
     of chunks each (:func:`balance_parts`; passed in, because calling numba's
     ``get_num_threads`` here would keep this function out of the cache).
+    The balls' accelerations are those of the last cycle when the loop runs all
+    ``nsteps``; after an early return they are stale (``Simulation.run`` reads them
+    only at the end of a segment of cycles, where the loop ran to its end).
     """
     nchunks = chunk_max.shape[0]
     # Thread dispatch costs more than the work for small models (and far more on
@@ -1434,10 +1446,10 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                     mark_late(C, A, parts, late)
         if serial:
             cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material,
-                               late)
+                               late, s == nsteps - 1)
         else:
             cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material,
-                        late)
+                        late, s == nsteps - 1)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw

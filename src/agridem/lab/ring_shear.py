@@ -59,6 +59,7 @@ from typing import Any, Callable
 import numpy as np
 
 from agridem._version import __version__
+from agridem.io.manifest import git_info
 from agridem.engine.generate import Annulus, random_positions
 from agridem.engine.materials import Material
 from agridem.engine.mesh import serrated_annulus_mesh
@@ -605,6 +606,9 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Callable[[str], 
         "coordination_number": sim.coordination_number(),
         "wall_s": time.perf_counter() - t0,
         "version": __version__,
+        # The cache key holds the parameters, not the code: a file reused from another
+        # commit's cache is another specimen (equally valid, not bitwise the same).
+        "git": git_info(),
         "reused": False,
     }
     tmp = meta_path.with_name(meta_path.name + ".tmp")
@@ -1097,7 +1101,9 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
     if vtk and out_path is not None and cfg.snapshots == 0:
         cfg = dataclasses.replace(cfg, snapshots=20)
     spec_path, spec_info = prepare_specimen(cfg, cache_dir, log=say, threads=threads)
-    say(("reusing" if spec_info.get("reused") else "prepared") + f" specimen {spec_path}")
+    made_by = (spec_info.get("git") or {}).get("commit")
+    say(("reusing" if spec_info.get("reused") else "prepared") + f" specimen {spec_path}"
+        + (f" (prepared by commit {made_by[:10]})" if made_by else ""))
 
     def snap_dir(i: int) -> str | None:
         if out_path is None or not cfg.snapshots:
@@ -1234,6 +1240,8 @@ def _summary(cfg, runs, envelope, spec_info, wall_s, workers, threads) -> dict:
         "cpu_s_per_run": [r.info["cpu_s"] for r in runs],
         "specimen_wall_s": 0.0 if spec_info.get("reused") else spec_info.get("wall_s"),
         "specimen_reused": bool(spec_info.get("reused")),
+        "specimen_prepared_by": {"version": spec_info.get("version"),
+                                 "commit": (spec_info.get("git") or {}).get("commit")},
         "workers": workers,
         "threads_per_worker": threads,
         "seed": cfg.seed,
