@@ -59,12 +59,12 @@ from typing import Any, Callable
 import numpy as np
 
 from agridem._version import __version__
-from agridem.io.manifest import git_info
 from agridem.engine.generate import Annulus, random_positions
 from agridem.engine.materials import Material
 from agridem.engine.mesh import serrated_annulus_mesh
 from agridem.engine.simulation import Simulation
 from agridem.errors import ConfigError, SimulationError
+from agridem.io.manifest import git_info
 
 __all__ = [
     "RingShearConfig",
@@ -511,6 +511,11 @@ def _solve(sim: Simulation, ratio: float, check_every: int, max_steps: int,
         return r < ratio
 
     return sim.run_until(done, check_every, max_steps)
+
+
+def _specimen_commit(info: dict) -> str | None:
+    """The git commit that prepared a cached specimen (None: not recorded or no checkout)."""
+    return (info.get("git") or {}).get("commit")
 
 
 def _cache_dir(cache_dir) -> Path:
@@ -1101,7 +1106,7 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
     if vtk and out_path is not None and cfg.snapshots == 0:
         cfg = dataclasses.replace(cfg, snapshots=20)
     spec_path, spec_info = prepare_specimen(cfg, cache_dir, log=say, threads=threads)
-    made_by = (spec_info.get("git") or {}).get("commit")
+    made_by = _specimen_commit(spec_info)
     say(("reusing" if spec_info.get("reused") else "prepared") + f" specimen {spec_path}"
         + (f" (prepared by commit {made_by[:10]})" if made_by else ""))
 
@@ -1241,7 +1246,7 @@ def _summary(cfg, runs, envelope, spec_info, wall_s, workers, threads) -> dict:
         "specimen_wall_s": 0.0 if spec_info.get("reused") else spec_info.get("wall_s"),
         "specimen_reused": bool(spec_info.get("reused")),
         "specimen_prepared_by": {"version": spec_info.get("version"),
-                                 "commit": (spec_info.get("git") or {}).get("commit")},
+                                 "commit": _specimen_commit(spec_info)},
         "workers": workers,
         "threads_per_worker": threads,
         "seed": cfg.seed,
