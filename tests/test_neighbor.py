@@ -219,6 +219,43 @@ def test_a_pair_left_out_is_listed_again_before_it_touches(monkeypatch):
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.parametrize("side", [3, 10])  # 27 balls: the serial kernels; 1,000: parallel
+def test_a_hot_ball_lists_every_pair_and_catches_its_collision(side, monkeypatch):
+    """One ball of a resting lattice runs into its neighbour across a 0.5 mm gap, 25
+    active skins: it moves fast enough to be hot, so nothing else calls a filter before
+    it hits; only listing all of a hot ball's candidates catches the contact."""
+    def shoot():
+        sim = Simulation(gravity=(0.0, 0.0, 0.0), dt=2e-6, skin=2e-3, active_skin=2e-5)
+        sim.add_material(Material("g", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
+        g = np.arange(side) * 2.5e-3
+        pos = np.array([(x, y, z) for z in g for y in g for x in g])
+        vel = np.zeros_like(pos)
+        vel[0, 0] = 0.2  # towards ball 1 (+x), 0.4 um a step
+        sim.add_balls(pos, 1e-3, "g", velocity=vel)
+        sim.run(1)
+        sim.run(1000)
+        hot = sim._active.hot.copy()
+        sim.run(1500)  # the contact starts after about 1,250 steps
+        return sim, hot
+
+    hit, hot = shoot()
+    assert hot[0] == 1 and hot[1:].sum() == 0
+    assert hit.balls.vel[1, 0] > 0.0  # ball 1 was struck
+    with monkeypatch.context() as m:
+        _every_candidate(m)
+        reference, _ = shoot()
+    for x, y in zip(_state(hit), _state(reference)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_a_falling_bed_has_no_hot_balls():
+    """When many balls move alike, listing all their candidates would cost more than the
+    filters it saves: the marks are dropped."""
+    sim = build_b1(2500)
+    sim.run(1500)
+    assert sim._active.hot.sum() == 0
+
+
 @pytest.mark.parametrize("bad", [0.0, -1e-5, float("nan")])
 def test_a_bad_active_skin_is_refused(bad):
     with pytest.raises(ConfigError, match="active_skin"):

@@ -108,6 +108,9 @@ class Active(NamedTuple):
     col_ptr: np.ndarray  # (n+1,) int32
     col_idx: np.ndarray  # (>= m,) int32 slots, by end2
     offset: np.ndarray  # (n, 3) float32 p - p_build at the last filter
+    # 1: the ball moved fast between the last two filters, and every candidate pair of it
+    # is listed, so its own motion does not call the next filter (kernels.mark_hot).
+    hot: np.ndarray  # (n,) uint8
     # The linear contact's history, per slot.
     fs: np.ndarray  # (>= m, 3) shear force on end2
     fn: np.ndarray  # (>= m,) linear normal force, compression positive
@@ -191,8 +194,8 @@ def empty_active(n: int, m: int) -> Active:
     """An active list of ``n`` rows with room for ``m`` candidates and no slot in use."""
     return Active(np.zeros(n, np.int32), np.zeros(m, np.uint8), np.zeros(n + 1, np.int32),
                   np.zeros(m, np.int32), np.zeros((m, 8)), np.zeros(n + 1, np.int32),
-                  np.zeros(m, np.int32), np.zeros((n, 3), np.float32), np.zeros((m, 3)),
-                  np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8))
+                  np.zeros(m, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.uint8),
+                  np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8))
 
 
 def active_for(active: Active | dict | None, n: int, m: int,

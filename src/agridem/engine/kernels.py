@@ -92,6 +92,10 @@ ACTIVE_GROW_BELOW = 8
 ACTIVE_SHRINK_AFTER = 32
 CHUNK = 256  # balls per reduction chunk (fixed, so reductions do not depend on threads)
 PAIR_BLOCK = 32  # contacts per block of the pair pass (module docstring)
+# A ball that moved more than HOT_MOVE active skins since the last filter lists all its
+# candidates until the next one, unless more than HOT_MOST of the balls did (_mark_hot).
+HOT_MOVE = 0.25
+HOT_MOST = 1.0 / 64.0
 
 
 @njit(cache=True, inline="always")
@@ -160,7 +164,9 @@ def filter_active(B, C, A, props, active_skin):
     ``cflag``), not bonded, and its gap beyond the reference gap exceeds
     ``active_skin``: until a ball has moved that far, such a pair stays out of
     reach, and the pair pass would only test its distance and store nothing, so
-    leaving it out changes no bit of the results. The kept candidates become the
+    leaving it out changes no bit of the results. A *hot* ball (:func:`_mark_hot`) keeps
+    every candidate, so that its own motion need not call the next filter: only the
+    other balls' displacements count (:func:`_advance_chunk`). The kept candidates become the
     slots of :class:`~agridem.engine.arrays.Active`, in ascending pair order; the
     contact history moves from the old slots to the new ones (:func:`move_history`,
     serial), then the index by end2 is rebuilt (serial: it is a counting sort).
@@ -169,6 +175,11 @@ def filter_active(B, C, A, props, active_skin):
     """
     n = B.pos.shape[0]
     nchunks = (n + CHUNK - 1) // CHUNK
+    hot = np.zeros(nchunks, np.int64)
+    for c in prange(nchunks):
+        hot[c] = _mark_hot(B, A, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
+    if hot.sum() > 1 + n * HOT_MOST:
+        A.hot[:] = 0
     for c in prange(nchunks):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
@@ -182,12 +193,50 @@ def filter_active(B, C, A, props, active_skin):
 def filter_active_serial(B, C, A, props, active_skin):
     """:func:`filter_active` on the calling thread."""
     n = B.pos.shape[0]
+    if _mark_hot(B, A, active_skin, 0, n) > 1 + n * HOT_MOST:
+        A.hot[:] = 0
     for c in range((n + CHUNK - 1) // CHUNK):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
     _fill_slots(C, A, 0, n)
     move_history(A)
     end2_index(C.pj, A)
+
+
+@njit(cache=True)
+def _mark_hot(B, A, active_skin, r0, r1):
+    """``A.hot[i] = 1`` for the balls ``r0:r1`` that moved more than ``HOT_MOVE *
+    active_skin`` since the last filter (read before :func:`_filter_rows` renews
+    ``A.offset``); returns how many.
+
+    The next filter is due when some ball has moved ``0.45 active_skin`` (so that a
+    pair left out cannot close its gap of ``active_skin``). In a settled bed that
+    is set by a few rattlers, tens of times faster than the median ball: B1's
+    settled bed filtered every 10 steps for them. Listing every candidate of a hot
+    ball takes its pairs out of that bound, and the others set the pace (every
+    80-120 steps there). The filter drops the marks when more than one ball and
+    ``HOT_MOST`` of the others are hot: in a falling bed all move alike, and listing everything
+    would cost the pair pass more than the filters it saves.
+    """
+    a_hot = A.hot
+    if math.isinf(active_skin):
+        for i in range(r0, r1):
+            a_hot[i] = 0
+        return 0
+    b_pos = B.pos
+    b_pos_build = B.pos_build
+    a_offset = A.offset
+    lim2 = (HOT_MOVE * active_skin) ** 2
+    count = 0
+    for ii in range(r0, r1):
+        i = np.uint32(ii)
+        ex = b_pos[i, 0] - b_pos_build[i, 0] - a_offset[i, 0]
+        ey = b_pos[i, 1] - b_pos_build[i, 1] - a_offset[i, 1]
+        ez = b_pos[i, 2] - b_pos_build[i, 2] - a_offset[i, 2]
+        h = ex * ex + ey * ey + ez * ez > lim2
+        a_hot[i] = 1 if h else 0
+        count += 1 if h else 0
+    return count
 
 
 @njit(cache=True)
@@ -205,10 +254,12 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
     a_ptr = A.ptr
     a_k = A.k
     a_cflag = A.cflag
+    a_hot = A.hot
     has_bonds = c_bstate.shape[0] == c_pj.shape[0] and c_pj.shape[0] > 0
     keep_all = math.isinf(active_skin)
     for ii in range(r0, r1):
         i = np.uint32(ii)
+        hot_i = a_hot[i] != 0
         xi = b_pos[i, 0]
         yi = b_pos[i, 1]
         zi = b_pos[i, 2]
@@ -236,7 +287,8 @@ def _filter_rows(B, C, A, props, active_skin, r0, r1):
                     dy = b_pos[j, 1] - yi
                     dz = b_pos[j, 2] - zi
                     near = reach + active_skin
-                    keep = dx * dx + dy * dy + dz * dz <= near * near
+                    keep = (hot_i or a_hot[j] != 0
+                            or dx * dx + dy * dy + dz * dz <= near * near)
             # 2: kept with its history (in contact), 1: kept without, 0: left out.
             a_keep[k] = 2 if touching else (1 if keep else 0)
             cnt += 1 if keep else 0
@@ -963,6 +1015,7 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase, accel)
     b_pos_build = B.pos_build.reshape(-1)
     b_e_damp = B.e_damp
     a_offset = A.offset.reshape(-1)
+    a_hot = A.hot
     a_col_ptr = A.col_ptr
     a_col_idx = A.col_idx
     a_load = A.load.reshape(-1)
@@ -1161,7 +1214,8 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase, accel)
         ex -= ox
         ey -= oy
         ez -= oz
-        amax = max(amax, ex * ex + ey * ey + ez * ez)
+        # A hot ball's pairs are all listed: its motion does not call the next filter.
+        amax = max(amax, ex * ex + ey * ey + ez * ez if a_hot[i] == 0 else 0.0)
     chunk_max[c, 0] = dmax
     chunk_max[c, 1] = bad
     chunk_max[c, 2] = amax

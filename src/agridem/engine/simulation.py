@@ -643,6 +643,10 @@ class Simulation:
         if dropped.shape[1] > 5:
             self.ledger.broken_tension += int(dropped[:, 4].sum())
             self.ledger.broken_shear += int(dropped[:, 5].sum())
+        if self._active is not None and self._active.offset.shape[0] == self.n_balls:
+            # Kept relative to the new build positions, so that the next filter still
+            # sees how far each ball moved since the last one (kernels._mark_hot).
+            self._active.offset[:] -= self.balls.pos - self.balls.pos_build
         self.balls.pos_build[:] = self.balls.pos
         update_wall_geometry(self.walls)
         store_key_points(self.walls)
