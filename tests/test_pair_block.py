@@ -197,13 +197,15 @@ def test_the_cut_between_threads_and_the_fused_sweep_change_no_bit():
             chunk_max = K.chunk_buffer(sim.n_balls)
             if fused:
                 late = np.empty(sim.n_balls, np.uint8)
-                K.mark_late(C, act, parts, late)
+                late_chunks = np.empty(nchunks, np.uint8)
+                K.mark_late(C, act, parts, late, late_chunks)
                 late_counts.append(int(late.sum()))
-                K.cycle_balls(B, C, act, WC, Wl, sim.props, sim.gravity, sim.dt, chunk_max,
-                              parts, one, late, True)
+                K.cycle_balls(B, C, act, K.flat_views(B, act, WC), WC, Wl, sim.props, sim.gravity,
+                              sim.dt, chunk_max, parts, one, late, late_chunks, True)
             else:
-                K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts, one)
-                K.advance_balls(B, C, act, WC, Wl, sim.props, sim.dt, chunk_max, parts)
+                flat = K.flat_views(B, act, WC)
+                K.pair_forces(B, C, act, flat, sim.props, sim.gravity, sim.dt, parts, one)
+                K.advance_balls(B, C, act, flat, WC, Wl, sim.props, sim.dt, chunk_max, parts)
             results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.accel, B.e_slip,
                                                B.e_damp, act.fs, act.load, WC.force, chunk_max)])
     # One run of chunks has no late ball; the cuts through the landed bed have some.
@@ -222,13 +224,15 @@ def test_a_late_ball_is_end2_of_a_row_in_another_run_of_chunks():
     n = sim.n_balls
     parts = np.array([0, 4, (n + K.CHUNK - 1) // K.CHUNK], np.int64)
     late = np.empty(n, np.uint8)
-    K.mark_late(C, act, parts, late)
+    late_chunks = np.empty(parts[-1], np.uint8)
+    K.mark_late(C, act, parts, late, late_chunks)
     owner = np.where(np.arange(n) // K.CHUNK < 4, 0, 1)
     rows = np.repeat(np.arange(n), np.diff(act.ptr[:n + 1]))
     ends = C.pj[act.k[:act.ptr[n]]]
     expected = np.zeros(n, np.uint8)
     expected[ends[owner[rows] != owner[ends]]] = 1
     np.testing.assert_array_equal(late, expected)
+    np.testing.assert_array_equal(late_chunks, np.add.reduceat(expected, np.arange(0, n, K.CHUNK)) > 0)
 
 
 @pytest.mark.parametrize("local_damping", [False, True])  # with dashpots (B1), without (B1L)
@@ -250,7 +254,8 @@ def test_the_one_material_shortcut_changes_no_bit(local_damping):
         for tup, keep in zip((B, C, act), saved):
             for a, s in zip(tup, keep):
                 a[...] = s
-        K.pair_forces(B, C, act, sim.props, sim.gravity, sim.dt, parts, material)
+        K.pair_forces(B, C, act, K.flat_views(B, act, sim.wall_contacts), sim.props,
+                      sim.gravity, sim.dt, parts, material)
         results.append([a.copy() for a in (B.force, B.torque, B.e_slip, B.e_dash, act.fs,
                                            act.fn, act.cflag, act.load)])
     assert np.abs(results[0][0]).max() > 0

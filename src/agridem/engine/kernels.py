@@ -53,12 +53,15 @@ unsigned or of known range (the block column is ``nb & (PAIR_BLOCK - 1)``), sinc
 a signed one costs a compare and a conditional move for numpy's negative-index
 rule on every load and store (settled B1 bed, one thread, best of 25 x 60 steps:
 pair pass 1.40 -> 1.22 ms, ball pass 0.56 -> 0.47 ms, the same results to the
-bit). Software prefetch of the second ball's data or of the end2 records was
+bit). The views are made once per cycle loop (:func:`flat_views`) and handed down:
+numba's reshape costs about 80 ns a view, and the sweep's per-chunk functions made
+24 of them per chunk of 256 balls (2.2 -> 1.4 us for a chunk with nothing to do). Software prefetch of the second ball's data or of the end2 records was
 measured and gave nothing.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -117,8 +120,46 @@ def _set3(a, i, x, y, z):
     a[3 * i + 2] = z
 
 
+class Flat(NamedTuple):
+    """Flat views (row ``i`` at ``3 * i`` or ``8 * i``) of the ``(n, 3)`` and ``(m, 8)``
+    arrays that the sweep indexes (module docstring), made once per sweep by
+    :func:`flat_views`: a view made inside the per-chunk functions cost about 80 ns
+    (numba's reshape helper and the reference counts), 1.9 us for the two per chunk,
+    about 5 % of a step of B1's settled bed."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    spin: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    accel: np.ndarray
+    ang_accel: np.ndarray
+    pos_build: np.ndarray
+    offset: np.ndarray
+    load: np.ndarray
+    fs: np.ndarray
+    nold: np.ndarray
+    w_fs: np.ndarray
+    w_nold: np.ndarray
+    w_force: np.ndarray
+    w_point: np.ndarray
+    w_q: np.ndarray
+    w_nrm: np.ndarray
+
+
+@njit(cache=True)
+def flat_views(B, A, WC):
+    """The :class:`Flat` views of the balls', the slots' and the wall contacts' arrays."""
+    return Flat(B.pos.reshape(-1), B.vel.reshape(-1), B.spin.reshape(-1),
+                B.force.reshape(-1), B.torque.reshape(-1), B.accel.reshape(-1),
+                B.ang_accel.reshape(-1), B.pos_build.reshape(-1), A.offset.reshape(-1),
+                A.load.reshape(-1), A.fs.reshape(-1), A.nold.reshape(-1), WC.fs.reshape(-1),
+                WC.nold.reshape(-1), WC.force.reshape(-1), WC.point.reshape(-1),
+                WC.q.reshape(-1), WC.nrm.reshape(-1))
+
+
 @njit(cache=True, parallel=True)
-def pair_forces(B, C, A, props, gravity, dt, parts, one_material):
+def pair_forces(B, C, A, F, props, gravity, dt, parts, one_material):
     """Forces of the active ball-ball candidate pairs (``A``, see :func:`filter_active`),
     row by row (ball ``i`` and its pairs ``i < j``).
 
@@ -134,7 +175,7 @@ def pair_forces(B, C, A, props, gravity, dt, parts, one_material):
     n = B.pos.shape[0]
     for p in prange(parts.shape[0] - 1):
         S, O, SK, SQ, SI = pair_scratch()
-        _pair_rows(B, C, A, props, gravity, dt, min(n, parts[p] * CHUNK),
+        _pair_rows(B, C, A, F, props, gravity, dt, min(n, parts[p] * CHUNK),
                    min(n, parts[p + 1] * CHUNK), one_material, S, O, SK, SQ, SI)
 
 
@@ -501,7 +542,7 @@ def pair_scratch():
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material, S, O, SK, SQ, SI):
+def _pair_rows(B, C, A, F, props, gravity, dt, r0, r1, one_material, S, O, SK, SQ, SI):
     """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
     a scalar sweep over the active candidates that lists the contacts (their state,
     properties and the two balls' data into the block), the geometry and the law over
@@ -514,15 +555,15 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material, S, O, SK, SQ, 
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store; the (n, 3)
     # arrays as flat views (module docstring).
-    b_pos = B.pos.reshape(-1)
-    b_vel = B.vel.reshape(-1)
-    b_spin = B.spin.reshape(-1)
+    b_pos = F.pos
+    b_vel = F.vel
+    b_spin = F.spin
     b_radius = B.radius
     b_inv_mass = B.inv_mass
     b_material = B.material
     b_mass = B.mass
-    b_force = B.force.reshape(-1)
-    b_torque = B.torque.reshape(-1)
+    b_force = F.force
+    b_torque = F.torque
     c_pj = C.pj
     b_e_slip = B.e_slip
     b_e_dash = B.e_dash
@@ -534,10 +575,10 @@ def _pair_rows(B, C, A, props, gravity, dt, r0, r1, one_material, S, O, SK, SQ, 
     c_e_bond_break = C.e_bond_break
     a_ptr = A.ptr
     a_k = A.k
-    a_load = A.load.reshape(-1)
-    a_fs = A.fs.reshape(-1)
+    a_load = F.load
+    a_fs = F.fs
     a_fn = A.fn
-    a_nold = A.nold.reshape(-1)
+    a_nold = F.nold
     a_cflag = A.cflag
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
@@ -908,7 +949,7 @@ def _damped_kick(f, v, alpha, inv_m, dt, fixed):
 
 
 @njit(cache=True, parallel=True)
-def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, parts):
+def advance_balls(B, C, A, F, WC, Wl, props, dt, chunk_max, parts):
     """Gather the end2 pair forces, compute wall contacts, damp, kick and drift every
     ball (gravity and the end1 pair forces are in ``B.force`` from :func:`pair_forces`).
 
@@ -921,12 +962,12 @@ def advance_balls(B, C, A, WC, Wl, props, dt, chunk_max, parts):
     every = np.zeros(B.pos.shape[0], np.uint8)
     for p in prange(parts.shape[0] - 1):
         for c in range(parts[p], parts[p + 1]):
-            _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, every, 0, True)
+            _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, every, 0, True)
 
 
 @njit(cache=True, parallel=True)
-def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material, late,
-                accel):
+def cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_material, late,
+                late_chunks, accel):
     """:func:`pair_forces` and :func:`advance_balls` in one sweep, chunk by chunk.
 
     Every pair ``(i, j)`` has ``i < j`` and sits in row ``i``, so once the rows of
@@ -942,53 +983,58 @@ def cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_mater
     """
     nparts = parts.shape[0] - 1
     for p in prange(nparts):
-        _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts[p], parts[p + 1],
-                      one_material, late, accel)
+        _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts[p],
+                      parts[p + 1], one_material, late, accel)
     if nparts > 1:
         for p in prange(nparts):
             for c in range(parts[p], parts[p + 1]):
-                _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 1, accel)
+                if late_chunks[c] != 0:
+                    _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 1, accel)
 
 
 @njit(cache=True)
-def cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material, late,
+def cycle_balls_serial(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, one_material, late,
                        accel):
     """:func:`cycle_balls` on the calling thread (small models, see ``SERIAL_BELOW``)."""
-    _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, 0, chunk_max.shape[0],
+    _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, 0, chunk_max.shape[0],
                   one_material, late, accel)
 
 
 @njit(cache=True)
-def _sweep_chunks(B, C, A, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one_material, late,
-                  accel):
+def _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one_material,
+                  late, accel):
     n = B.pos.shape[0]
     S, O, SK, SQ, SI = pair_scratch()
     for c in range(c0, c1):
-        _pair_rows(B, C, A, props, gravity, dt, min(n, c * CHUNK), min(n, (c + 1) * CHUNK),
+        _pair_rows(B, C, A, F, props, gravity, dt, min(n, c * CHUNK), min(n, (c + 1) * CHUNK),
                    one_material, S, O, SK, SQ, SI)
-        _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, 0, accel)
+        _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 0, accel)
 
 
 @njit(cache=True)
-def mark_late(C, A, parts, late):
+def mark_late(C, A, parts, late, late_chunks):
     """``late[j] = 1`` for every ball ``j`` that is end2 of an active slot in a row of
-    another run of chunks than its own (:func:`cycle_balls`), else 0."""
+    another run of chunks than its own (:func:`cycle_balls`), else 0; ``late_chunks[c]
+    = 1`` for the chunks that hold such a ball (the others skip phase 1: a chunk with
+    nothing to do cost it 1.4-2 us, most of a thread's phase 1 on B1's settled bed)."""
     n = late.shape[0]
     owner = np.empty(max(1, (n + CHUNK - 1) // CHUNK), np.int64)
     for p in range(parts.shape[0] - 1):
         for c in range(parts[p], parts[p + 1]):
             owner[c] = p
     late[:] = 0
+    late_chunks[:] = 0
     for i in range(n):
         pi = owner[i // CHUNK]
         for s in range(A.ptr[i], A.ptr[i + 1]):
             j = C.pj[np.uint64(A.k[s])]
             if owner[j // CHUNK] != pi:
                 late[j] = 1
+                late_chunks[j // CHUNK] = 1
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase, accel):
+def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, accel):
     """:func:`advance_balls` for the balls ``i`` of chunk ``c`` with ``late[i] ==
     phase`` (:func:`cycle_balls`); phase 1 merges its maxima into ``chunk_max[c]``.
 
@@ -999,44 +1045,44 @@ def _advance_chunk(B, C, A, WC, Wl, props, dt, chunk_max, c, late, phase, accel)
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store; the (n, 3)
     # arrays as flat views (module docstring).
-    b_pos = B.pos.reshape(-1)
-    b_vel = B.vel.reshape(-1)
-    b_spin = B.spin.reshape(-1)
-    b_force = B.force.reshape(-1)
-    b_torque = B.torque.reshape(-1)
-    b_accel = B.accel.reshape(-1)
-    b_ang_accel = B.ang_accel.reshape(-1)
+    b_pos = F.pos
+    b_vel = F.vel
+    b_spin = F.spin
+    b_force = F.force
+    b_torque = F.torque
+    b_accel = F.accel
+    b_ang_accel = F.ang_accel
     b_radius = B.radius
     b_inv_mass = B.inv_mass
     b_inv_inertia = B.inv_inertia
     b_material = B.material
     b_fixed = B.fixed
     b_damping = B.damping
-    b_pos_build = B.pos_build.reshape(-1)
+    b_pos_build = F.pos_build
     b_e_damp = B.e_damp
-    a_offset = A.offset.reshape(-1)
+    a_offset = F.offset
     a_hot = A.hot
     a_col_ptr = A.col_ptr
     a_col_idx = A.col_idx
-    a_load = A.load.reshape(-1)
+    a_load = F.load
     c_bstate = C.bstate
     c_mbt = C.mbt
     c_mbb = C.mbb
     w_row_ptr = WC.row_ptr
     w_piece = WC.piece
-    w_fs = WC.fs.reshape(-1)
+    w_fs = F.w_fs
     w_fn = WC.fn
-    w_nold = WC.nold.reshape(-1)
+    w_nold = F.w_nold
     w_cflag = WC.cflag
-    w_force = WC.force.reshape(-1)
+    w_force = F.w_force
     w_arm = WC.arm
-    w_point = WC.point.reshape(-1)
+    w_point = F.w_point
     w_e_slip = WC.e_slip
     w_e_dash = WC.e_dash
     w_e_work = WC.e_work
-    w_q = WC.q.reshape(-1)
+    w_q = F.w_q
     w_gap = WC.gap
-    w_nrm = WC.nrm.reshape(-1)
+    w_nrm = F.w_nrm
     w_feature = WC.feature
     w_keep = WC.keep
     w_ptype = Wl.ptype
@@ -1486,6 +1532,8 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     parts[0] = 0
     parts[nparts] = nchunks
     late = np.zeros(B.pos.shape[0], np.uint8)
+    late_chunks = np.zeros(nchunks, np.uint8)
+    F = flat_views(B, A, WC)
     stale = True
     for s in range(nsteps):
         if stale:
@@ -1497,13 +1545,13 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                 filter_active(B, C, A, props, skin2)
                 if nparts > 1:
                     balance_parts(B, C, A, WC, nchunks, parts)
-                    mark_late(C, A, parts, late)
+                    mark_late(C, A, parts, late, late_chunks)
         if serial:
-            cycle_balls_serial(B, C, A, WC, Wl, props, gravity, dt, chunk_max, one_material,
+            cycle_balls_serial(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, one_material,
                                late, s == nsteps - 1)
         else:
-            cycle_balls(B, C, A, WC, Wl, props, gravity, dt, chunk_max, parts, one_material,
-                        late, s == nsteps - 1)
+            cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_material,
+                        late, late_chunks, s == nsteps - 1)
         dw = advance_walls(WC, Wl, B, props, dt)
         if dw > 0.0:
             wall_disp[0] = dw
