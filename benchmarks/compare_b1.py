@@ -360,7 +360,8 @@ def parse_args(argv):
     ap.add_argument("--tag", default="", help="prefix for the raw log names")
     ap.add_argument("--note", default=None, help="free text stored in the JSON (e.g. 'machine shared')")
     ap.add_argument("--repeat", type=int, default=1,
-                    help="run each engine/variant/T this many times and keep the fastest (noisy machine)")
+                    help="run each engine/variant/T this many times, the engines in turn, and keep "
+                         "each one's fastest (noisy machine; every loop time is in the JSON)")
     ap.add_argument("--keep-workdir", action="store_true")
     ap.add_argument("--strict", action="store_true", help="exit 1 when an agreement check FAILs")
     a = ap.parse_args(argv)
@@ -476,6 +477,7 @@ def main(argv=None):
     try:
         for var in args.variant_list:
             for t in args.thread_list:
+                engines = []
                 for eng in args.engine_list:
                     if var not in SUPPORTS[eng]:
                         continue
@@ -484,13 +486,21 @@ def main(argv=None):
                         rec.update(status="skipped", reason=unavailable[eng])
                         runs.append(rec)
                         continue
-                    name = "%sN%d_S%d_%s_%s_t%d" % (args.tag + "_" if args.tag else "", n, s, eng, var, t)
-                    recs = [run_one(workroot, inp, args, eng, var, t,
-                                    name + ("_r%d" % k if args.repeat > 1 else ""))
-                            for k in range(args.repeat)]
-                    runs.append(best_of(recs))
-                    if args.json:   # after every run, so an interrupted session keeps what it measured
-                        write_doc(args.json, meta, note, old_runs + runs, args.tolerance)
+                    engines.append(eng)
+                # Repeats take the engines in turn (a, b, a, b, ...), so that a machine whose
+                # speed drifts affects them alike; each engine's fastest run is kept.
+                recs = {eng: [] for eng in engines}
+                for k in range(args.repeat):
+                    for eng in engines:
+                        name = "%sN%d_S%d_%s_%s_t%d" % (args.tag + "_" if args.tag else "", n, s,
+                                                        eng, var, t)
+                        recs[eng].append(run_one(workroot, inp, args, eng, var, t,
+                                                 name + ("_r%d" % k if args.repeat > 1 else "")))
+                        if args.json:  # after every run: an interrupted session keeps them
+                            partial = [best_of(r) for r in recs.values() if r]
+                            write_doc(args.json, meta, note, old_runs + runs + partial,
+                                      args.tolerance)
+                runs.extend(best_of(recs[eng]) for eng in engines)
     finally:
         if args.keep_workdir:
             print("compare_b1: work dir kept at %s" % workroot)
