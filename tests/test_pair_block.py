@@ -232,7 +232,8 @@ def test_a_late_ball_is_end2_of_a_row_in_another_run_of_chunks():
     expected = np.zeros(n, np.uint8)
     expected[ends[owner[rows] != owner[ends]]] = 1
     np.testing.assert_array_equal(late, expected)
-    np.testing.assert_array_equal(late_chunks, np.add.reduceat(expected, np.arange(0, n, K.CHUNK)) > 0)
+    per_chunk = np.add.reduceat(expected, np.arange(0, n, K.CHUNK))
+    np.testing.assert_array_equal(late_chunks, per_chunk > 0)
 
 
 @pytest.mark.parametrize("local_damping", [False, True])  # with dashpots (B1), without (B1L)

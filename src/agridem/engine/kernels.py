@@ -55,8 +55,9 @@ rule on every load and store (settled B1 bed, one thread, best of 25 x 60 steps:
 pair pass 1.40 -> 1.22 ms, ball pass 0.56 -> 0.47 ms, the same results to the
 bit). The views are made once per cycle loop (:func:`flat_views`) and handed down:
 numba's reshape costs about 80 ns a view, and the sweep's per-chunk functions made
-24 of them per chunk of 256 balls (2.2 -> 1.4 us for a chunk with nothing to do). Software prefetch of the second ball's data or of the end2 records was
-measured and gave nothing.
+24 of them per chunk of 256 balls (2.2 -> 1.4 us for a chunk with nothing to do).
+Software prefetch of the second ball's data or of the end2 records was measured and
+gave nothing.
 """
 from __future__ import annotations
 
@@ -122,10 +123,10 @@ def _set3(a, i, x, y, z):
 
 class Flat(NamedTuple):
     """Flat views (row ``i`` at ``3 * i`` or ``8 * i``) of the ``(n, 3)`` and ``(m, 8)``
-    arrays that the sweep indexes (module docstring), made once per sweep by
-    :func:`flat_views`: a view made inside the per-chunk functions cost about 80 ns
-    (numba's reshape helper and the reference counts), 1.9 us for the two per chunk,
-    about 5 % of a step of B1's settled bed."""
+    arrays that the sweep indexes (module docstring), made once per cycle loop
+    (:func:`run_cycles`) by :func:`flat_views`: a view made inside the per-chunk
+    functions cost about 80 ns (numba's reshape helper and the reference counts),
+    1.9 us per chunk for the two functions, about 5 % of a step of B1's settled bed."""
 
     pos: np.ndarray
     vel: np.ndarray
@@ -205,10 +206,10 @@ def filter_active(B, C, A, props, active_skin):
     ``cflag``), not bonded, and its gap beyond the reference gap exceeds
     ``active_skin``: until a ball has moved that far, such a pair stays out of
     reach, and the pair pass would only test its distance and store nothing, so
-    leaving it out changes no bit of the results. A *hot* ball (:func:`_mark_hot`) keeps
-    every candidate, so that its own motion need not call the next filter: only the
-    other balls' displacements count (:func:`_advance_chunk`). The kept candidates become the
-    slots of :class:`~agridem.engine.arrays.Active`, in ascending pair order; the
+    leaving it out changes no bit of the results. A *hot* ball (:func:`_mark_hot`)
+    keeps every candidate, so that its own motion need not call the next filter: only
+    the other balls' displacements count (:func:`_advance_chunk`). The kept candidates
+    become the slots of :class:`~agridem.engine.arrays.Active`, in ascending pair order; the
     contact history moves from the old slots to the new ones (:func:`move_history`,
     serial), then the index by end2 is rebuilt (serial: it is a counting sort).
     ``A.offset`` keeps every ball's displacement since the build, as of this filter
@@ -256,8 +257,8 @@ def _mark_hot(B, A, active_skin, r0, r1):
     settled bed filtered every 10 steps for them. Listing every candidate of a hot
     ball takes its pairs out of that bound, and the others set the pace (every
     80-120 steps there). The filter drops the marks when more than one ball and
-    ``HOT_MOST`` of the others are hot: in a falling bed all move alike, and listing everything
-    would cost the pair pass more than the filters it saves.
+    ``HOT_MOST`` of the others are hot: in a falling bed all move alike, and listing
+    everything would cost the pair pass more than the filters it saves.
     """
     a_hot = A.hot
     if math.isinf(active_skin):
