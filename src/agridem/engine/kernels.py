@@ -220,8 +220,7 @@ def filter_active(B, C, A, props, active_skin):
     hot = np.zeros(nchunks, np.int64)
     for c in prange(nchunks):
         hot[c] = _mark_hot(B, A, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
-    if hot.sum() > 1 + n * HOT_MOST:
-        A.hot[:] = 0
+    _unless_crowded(A, hot.sum())
     for c in prange(nchunks):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
@@ -235,14 +234,21 @@ def filter_active(B, C, A, props, active_skin):
 def filter_active_serial(B, C, A, props, active_skin):
     """:func:`filter_active` on the calling thread."""
     n = B.pos.shape[0]
-    if _mark_hot(B, A, active_skin, 0, n) > 1 + n * HOT_MOST:
-        A.hot[:] = 0
+    _unless_crowded(A, _mark_hot(B, A, active_skin, 0, n))
     for c in range((n + CHUNK - 1) // CHUNK):
         _filter_rows(B, C, A, props, active_skin, c * CHUNK, min(n, (c + 1) * CHUNK))
     _slot_starts(A, n)
     _fill_slots(C, A, 0, n)
     move_history(A)
     end2_index(C.pj, A)
+
+
+@njit(cache=True)
+def _unless_crowded(A, hot):
+    """Drop the hot marks when ``hot`` balls are more than one plus ``HOT_MOST`` of
+    them (:func:`_mark_hot`)."""
+    if hot > 1 + A.hot.shape[0] * HOT_MOST:
+        A.hot[:] = 0
 
 
 @njit(cache=True)
