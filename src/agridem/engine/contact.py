@@ -16,7 +16,7 @@ dashpot dissipation; the loops accumulate them (per ball for ball-ball contacts,
 per contact for wall contacts).
 
 :func:`law_core` is the law without a branch (every case computed, the right one
-picked by arithmetic), so that the pair pass runs it over a block of contacts in
+picked by a select), so that the pair pass runs it over a block of contacts in
 vector instructions; :func:`linear_law` wraps it for one contact (the walls).
 """
 from __future__ import annotations
@@ -56,12 +56,16 @@ F_NORMAL = 4  # nold holds the previous step's normal (contact active or bonded)
 
 @njit(cache=True, inline="always")
 def pick(cond, a, b):
-    """``a`` if ``cond`` else ``b``, for finite ``a`` and ``b``, as arithmetic: exact
-    (``a * 1 + b * 0``), and without the branch that ``a if cond else b`` can
-    become when ``a`` is expensive (LLVM sinks the work into the branch, and a
-    loop with a branch is not vectorized)."""
-    w = 1.0 if cond else 0.0
-    return a * w + b * (1.0 - w)
+    """``a`` if ``cond`` else ``b``, both already computed: a select, not a branch.
+
+    The callers compute both cases before choosing, so LLVM sees a choice between
+    two values, which the vectorized block loop of the pair pass makes a blend
+    (one instruction). The 0/1-factor arithmetic used before (``a w + b (1 - w)``,
+    exact for finite values) took three, 20 % of the law's vector loop (333 -> 276
+    instructions per four contacts; the law alone 15.9 -> 13.2 ns a contact, best
+    of 3 x 7 runs), and it made ``nan`` of an unpicked ``inf``. The scalar wall law
+    measured the same either way (0.10 ms a step for B1's 1,640 wall candidates)."""
+    return a if cond else b
 
 
 @njit(cache=True, inline="always")
@@ -173,7 +177,7 @@ def law_core(kn, ks, mu, beta_n, beta_s, mode, rgap, lin_mode, was_active, has_n
              bonded):
     """:func:`linear_law` for a contact within the reference gap, without a branch.
 
-    Every case is computed and the right one picked by arithmetic (:func:`pick`), so
+    Every case is computed and the right one picked (:func:`pick`), so
     a loop over contacts that calls this compiles to vector instructions (the pair
     pass, :func:`agridem.engine.kernels._pair_rows`), and no mispredicted branch
     throws work away: whether a contact slides or has just touched is

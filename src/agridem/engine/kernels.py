@@ -38,8 +38,8 @@ arithmetic on a 0/1 factor costs less (B1 on one thread: 2.14 -> 1.84 ms per
 step). Branches on settings (the model, the dashpot mode) are predicted well.
 One contact's law is a chain of dependent square roots and divisions that the
 processor cannot overlap with the next contact's inside one long loop body; run
-over a block of contacts held in flat scratch columns, with every choice made by
-arithmetic (:func:`agridem.engine.contact.pick`), the law compiles to 4-wide
+over a block of contacts held in flat scratch columns, with every choice a select
+of two computed values (:func:`agridem.engine.contact.pick`), the law compiles to 4-wide
 vector instructions (settled B1 bed, pair pass on one thread: 1.44 -> 1.31 ms).
 The block is small (32 contacts): 64 or 256 put the scratch columns at 512 B or
 2 KiB strides, where their loads and stores collide in the L1 cache (1.39 and
