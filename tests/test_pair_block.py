@@ -195,25 +195,40 @@ def test_the_cut_between_threads_and_the_fused_sweep_change_no_bit():
                     a[...] = s
             parts = np.array(parts, np.int64)
             chunk_max = K.chunk_buffer(sim.n_balls)
+            wsum = K.wall_sums_buffer(nchunks, len(Wl.material))
             if fused:
                 late = np.empty(sim.n_balls, np.uint8)
                 late_chunks = np.empty(nchunks, np.uint8)
                 K.mark_late(C, act, parts, late, late_chunks)
                 late_counts.append(int(late.sum()))
                 K.cycle_balls(B, C, act, K.flat_views(B, act, WC), WC, Wl, sim.props, sim.gravity,
-                              sim.dt, chunk_max, parts, one, late, late_chunks, True)
+                              sim.dt, chunk_max, parts, one, late, late_chunks, True, wsum)
             else:
                 flat = K.flat_views(B, act, WC)
                 K.pair_forces(B, C, act, flat, sim.props, sim.gravity, sim.dt, parts, one)
-                K.advance_balls(B, C, act, flat, WC, Wl, sim.props, sim.dt, chunk_max, parts)
+                K.advance_balls(B, C, act, flat, WC, Wl, sim.props, sim.dt, chunk_max, parts,
+                                wsum)
             results.append([a.copy() for a in (B.pos, B.vel, B.spin, B.accel, B.e_slip,
-                                               B.e_damp, act.fs, act.load, WC.force, chunk_max)])
+                                               B.e_damp, act.fs, act.load, WC.force, chunk_max,
+                                               wsum)])
     # One run of chunks has no late ball; the cuts through the landed bed have some.
     assert late_counts[0] == 0 and late_counts[1] > 0 and late_counts[3] > 0
     assert np.abs(results[0][1]).max() > 0
     for other in results[1:]:
         for x, y in zip(results[0], other):
             np.testing.assert_array_equal(x, y)
+    # The walls' loads from the chunks' sums are those of all their active contacts.
+    K.sum_wall_loads(WC, Wl, B, wsum)
+    on = (WC.keep != 0) & ((WC.cflag & F_ACTIVE) != 0)
+    wall_of = Wl.pwall[WC.piece]
+    for w in range(len(Wl.material)):
+        mine = on & (wall_of == w)
+        assert Wl.n_contacts[w] == mine.sum() > 0
+        np.testing.assert_allclose(Wl.force[w], WC.force[mine].sum(axis=0), rtol=0,
+                                   atol=1e-12 * np.abs(WC.force[mine]).sum())
+        moments = np.cross(WC.point[mine] - Wl.center[w], WC.force[mine])
+        np.testing.assert_allclose(Wl.torque[w], moments.sum(axis=0), rtol=0,
+                                   atol=1e-12 * np.abs(moments).sum())
 
 
 def test_a_late_ball_is_end2_of_a_row_in_another_run_of_chunks():

@@ -13,7 +13,7 @@ A cycle is, over flat arrays:
    is end2 in a fixed order, resolve and compute its wall contacts, apply local
    damping, kick and drift. Each wall contact belongs to one ball, so nothing is
    written by two threads and the result is independent of the thread count;
-3. :func:`advance_walls` - serial and small: sum the loads on every wall, run
+3. :func:`advance_walls` - serial and small: add up the chunks' wall loads (summed by the ball work of each chunk, :func:`_chunk_wall_sums`), run
    the servos, move the walls.
 
 The cycle runs 1 and 2 as one sweep, chunk by chunk (:func:`cycle_balls`); the
@@ -956,7 +956,7 @@ def _damped_kick(f, v, alpha, inv_m, dt, fixed):
 
 
 @njit(cache=True, parallel=True)
-def advance_balls(B, C, A, F, WC, Wl, props, dt, chunk_max, parts):
+def advance_balls(B, C, A, F, WC, Wl, props, dt, chunk_max, parts, wsum):
     """Gather the end2 pair forces, compute wall contacts, damp, kick and drift every
     ball (gravity and the end1 pair forces are in ``B.force`` from :func:`pair_forces`).
 
@@ -964,17 +964,18 @@ def advance_balls(B, C, A, F, WC, Wl, props, dt, chunk_max, parts):
     last build in chunk ``c``, ``chunk_max[c, 1]`` a non-finite flag,
     ``chunk_max[c, 2]`` the largest squared displacement since the last
     :func:`filter_active`. Each thread takes one run of chunks, ``parts[p]:parts[p +
-    1]`` (:func:`balance_parts`).
+    1]`` (:func:`balance_parts`). ``wsum[c]``: chunk ``c``'s wall loads
+    (:func:`_chunk_wall_sums`).
     """
     every = np.zeros(B.pos.shape[0], np.uint8)
     for p in prange(parts.shape[0] - 1):
         for c in range(parts[p], parts[p + 1]):
-            _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, every, 0, True)
+            _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, every, 0, True, wsum)
 
 
 @njit(cache=True, parallel=True)
 def cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_material, late,
-                late_chunks, accel):
+                late_chunks, accel, wsum):
     """:func:`pair_forces` and :func:`advance_balls` in one sweep, chunk by chunk.
 
     Every pair ``(i, j)`` has ``i < j`` and sits in row ``i``, so once the rows of
@@ -991,31 +992,32 @@ def cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_ma
     nparts = parts.shape[0] - 1
     for p in prange(nparts):
         _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts[p],
-                      parts[p + 1], one_material, late, accel)
+                      parts[p + 1], one_material, late, accel, wsum)
     if nparts > 1:
         for p in prange(nparts):
             for c in range(parts[p], parts[p + 1]):
                 if late_chunks[c] != 0:
-                    _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 1, accel)
+                    _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 1, accel,
+                                   wsum)
 
 
 @njit(cache=True)
 def cycle_balls_serial(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, one_material, late,
-                       accel):
+                       accel, wsum):
     """:func:`cycle_balls` on the calling thread (small models, see ``SERIAL_BELOW``)."""
     _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, 0, chunk_max.shape[0],
-                  one_material, late, accel)
+                  one_material, late, accel, wsum)
 
 
 @njit(cache=True)
 def _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one_material,
-                  late, accel):
+                  late, accel, wsum):
     n = B.pos.shape[0]
     S, O, SK, SQ, SI = pair_scratch()
     for c in range(c0, c1):
         _pair_rows(B, C, A, F, props, gravity, dt, min(n, c * CHUNK), min(n, (c + 1) * CHUNK),
                    one_material, S, O, SK, SQ, SI)
-        _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 0, accel)
+        _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 0, accel, wsum)
 
 
 @njit(cache=True)
@@ -1041,14 +1043,17 @@ def mark_late(C, A, parts, late, late_chunks):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, accel):
+def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, accel, wsum):
     """:func:`advance_balls` for the balls ``i`` of chunk ``c`` with ``late[i] ==
     phase`` (:func:`cycle_balls`); phase 1 merges its maxima into ``chunk_max[c]``.
 
     ``accel``: store the accelerations. Nothing in the cycle reads them, only Python
     between cycle loops (the energy ledger's whole-step velocities, monitors), so
     :func:`run_cycles` stores them on its last cycle only: 48 bytes a ball written
-    per cycle less, which counts where the balls do not fit the caches."""
+    per cycle less, which counts where the balls do not fit the caches.
+
+    The pass that completes the chunk (phase 0 when no ball of it is late, else
+    phase 1) sums its wall loads into ``wsum[c]`` (:func:`_chunk_wall_sums`)."""
     # Local names for the arrays: numba then keeps their metadata in registers
     # instead of re-reading it through the tuple after every store; the (n, 3)
     # arrays as flat views (module docstring).
@@ -1118,9 +1123,11 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
         dmax = chunk_max[c, 0]
         bad = chunk_max[c, 1]
         amax = chunk_max[c, 2]
+    waiting = 0  # balls of the chunk that the other phase advances
     for ball in range(lo, hi):
         i = np.uint32(ball)  # unsigned: no negative-index code on its loads and stores
         if late[i] != phase:
+            waiting += 1
             continue
         fx, fy, fz = _get3(b_force, i)
         tx, ty, tz = _get3(b_torque, i)
@@ -1272,6 +1279,8 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
     chunk_max[c, 0] = dmax
     chunk_max[c, 1] = bad
     chunk_max[c, 2] = amax
+    if phase == 1 or waiting == 0:
+        _chunk_wall_sums(WC, Wl, B, props, c, wsum)
 
 
 @njit(cache=True, inline="always")
@@ -1373,38 +1382,85 @@ def wall_key_displacement(Wl):
 
 
 @njit(cache=True)
-def sum_wall_loads(WC, Wl, B, props):
-    """Total force, torque about the centre, contact count and stiffness per wall."""
+def wall_sums_buffer(nchunks, nwalls):
+    """The chunks' wall loads (:func:`_chunk_wall_sums`), ``(nchunks, nwalls, 8)``."""
+    return np.zeros((nchunks, max(1, nwalls), 8))
+
+
+@njit(cache=True)
+def _chunk_wall_sums(WC, Wl, B, props, c, wsum):
+    """``wsum[c, w]``: force (0:3), torque about the wall's centre (3:6), contact count
+    (6) and stiffness sum (7) of chunk ``c``'s active contacts on wall ``w``, in the
+    contacts' order.
+
+    Summed by the thread that has just written the chunk's contacts, where they are
+    still in its cache, and only then added up over the chunks in their order
+    (:func:`advance_walls`), so the sums do not depend on the thread count. A serial
+    sum over all the contacts after the sweep read each of them from the other core's
+    cache: 42 us a step on B1's settled bed (1,640 wall candidates), 4 % of a
+    two-thread step."""
+    n = B.pos.shape[0]
+    w_row_ptr = WC.row_ptr
+    w_keep = WC.keep
+    w_cflag = WC.cflag
+    w_piece = WC.piece
+    w_ball = WC.ball
+    w_force = WC.force
+    w_point = WC.point
+    p_wall = Wl.pwall
+    wl_material = Wl.material
+    wl_center = Wl.center
+    b_material = B.material
+    for w in range(wl_material.shape[0]):
+        for d in range(8):
+            wsum[c, w, d] = 0.0
+    for k in range(w_row_ptr[c * CHUNK], w_row_ptr[min(n, (c + 1) * CHUNK)]):
+        if w_keep[k] == 0 or (w_cflag[k] & F_ACTIVE) == 0:
+            continue
+        w = p_wall[w_piece[k]]
+        gx = w_force[k, 0]
+        gy = w_force[k, 1]
+        gz = w_force[k, 2]
+        rx = w_point[k, 0] - wl_center[w, 0]
+        ry = w_point[k, 1] - wl_center[w, 1]
+        rz = w_point[k, 2] - wl_center[w, 2]
+        wsum[c, w, 0] += gx
+        wsum[c, w, 1] += gy
+        wsum[c, w, 2] += gz
+        wsum[c, w, 3] += ry * gz - rz * gy
+        wsum[c, w, 4] += rz * gx - rx * gz
+        wsum[c, w, 5] += rx * gy - ry * gx
+        wsum[c, w, 6] += 1.0
+        wsum[c, w, 7] += props[b_material[w_ball[k]], wl_material[w], P_KN]
+
+
+@njit(cache=True)
+def sum_wall_loads(WC, Wl, B, wsum):
+    """Total force, torque about the centre, contact count and stiffness per wall: the
+    chunks' sums (:func:`_chunk_wall_sums`) added in chunk order."""
     nw = Wl.material.shape[0]
+    n = B.pos.shape[0]
     for w in range(nw):
         Wl.force[w, :] = 0.0
         Wl.torque[w, :] = 0.0
         Wl.n_contacts[w] = 0
         Wl.sum_kn[w] = 0.0
-    for k in range(WC.ball.shape[0]):
-        if WC.keep[k] == 0 or (WC.cflag[k] & F_ACTIVE) == 0:
+    for c in range(wsum.shape[0]):
+        if WC.row_ptr[min(n, (c + 1) * CHUNK)] == WC.row_ptr[c * CHUNK]:
             continue
-        w = Wl.pwall[WC.piece[k]]
-        gx = WC.force[k, 0]
-        gy = WC.force[k, 1]
-        gz = WC.force[k, 2]
-        Wl.force[w, 0] += gx
-        Wl.force[w, 1] += gy
-        Wl.force[w, 2] += gz
-        rx = WC.point[k, 0] - Wl.center[w, 0]
-        ry = WC.point[k, 1] - Wl.center[w, 1]
-        rz = WC.point[k, 2] - Wl.center[w, 2]
-        Wl.torque[w, 0] += ry * gz - rz * gy
-        Wl.torque[w, 1] += rz * gx - rx * gz
-        Wl.torque[w, 2] += rx * gy - ry * gx
-        Wl.n_contacts[w] += 1
-        Wl.sum_kn[w] += props[B.material[WC.ball[k]], Wl.material[w], P_KN]
+        for w in range(nw):
+            for d in range(3):
+                Wl.force[w, d] += wsum[c, w, d]
+                Wl.torque[w, d] += wsum[c, w, 3 + d]
+            Wl.n_contacts[w] += np.int64(wsum[c, w, 6])
+            Wl.sum_kn[w] += wsum[c, w, 7]
 
 
 @njit(cache=True)
-def advance_walls(WC, Wl, B, props, dt):
-    """Measure wall loads, update servos (physics.md 6), move walls."""
-    sum_wall_loads(WC, Wl, B, props)
+def advance_walls(WC, Wl, B, dt, wsum):
+    """Measure wall loads (``wsum``: the chunks' sums), update servos (physics.md 6),
+    move walls."""
+    sum_wall_loads(WC, Wl, B, wsum)
     nw = Wl.material.shape[0]
     for w in range(nw):
         if Wl.servo_on[w]:
@@ -1541,6 +1597,7 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
     late = np.zeros(B.pos.shape[0], np.uint8)
     late_chunks = np.zeros(nchunks, np.uint8)
     F = flat_views(B, A, WC)
+    wsum = wall_sums_buffer(nchunks, Wl.material.shape[0])
     stale = True
     for s in range(nsteps):
         if stale:
@@ -1555,11 +1612,11 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
                     mark_late(C, A, parts, late, late_chunks)
         if serial:
             cycle_balls_serial(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, one_material,
-                               late, s == nsteps - 1)
+                               late, s == nsteps - 1, wsum)
         else:
             cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_material,
-                        late, late_chunks, s == nsteps - 1)
-        dw = advance_walls(WC, Wl, B, props, dt)
+                        late, late_chunks, s == nsteps - 1, wsum)
+        dw = advance_walls(WC, Wl, B, dt, wsum)
         if dw > 0.0:
             wall_disp[0] = dw
         dmax2 = 0.0
