@@ -13,8 +13,9 @@ A cycle is, over flat arrays:
    is end2 in a fixed order, resolve and compute its wall contacts, apply local
    damping, kick and drift. Each wall contact belongs to one ball, so nothing is
    written by two threads and the result is independent of the thread count;
-3. :func:`advance_walls` - serial and small: add up the chunks' wall loads (summed by the ball work of each chunk, :func:`_chunk_wall_sums`), run
-   the servos, move the walls.
+3. :func:`advance_walls` - serial and small: add up the chunks' wall loads (each
+   chunk's ball work sums its own, :func:`_chunk_wall_sums`), run the servos, move
+   the walls.
 
 The cycle runs 1 and 2 as one sweep, chunk by chunk (:func:`cycle_balls`); the
 two passes as written above are the reference order, which it reproduces to the
