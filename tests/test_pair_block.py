@@ -218,7 +218,7 @@ def test_the_cut_between_threads_and_the_fused_sweep_change_no_bit():
         for x, y in zip(results[0], other):
             np.testing.assert_array_equal(x, y)
     # The walls' loads from the chunks' sums are those of all their active contacts.
-    K.sum_wall_loads(WC, Wl, B, wsum)
+    K.sum_wall_loads(Wl, wsum)
     on = (WC.keep != 0) & ((WC.cflag & F_ACTIVE) != 0)
     wall_of = Wl.pwall[WC.piece]
     for w in range(len(Wl.material)):

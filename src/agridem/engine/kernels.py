@@ -35,7 +35,7 @@ makes every later load wait for it (the integration became 2x cheaper). Do not
 branch on what the data decide case by case - whether a contact slides, the
 sign of a velocity: such a branch is mispredicted about every other time, and
 a branch resolved at the end of the contact law throws away the work after it;
-arithmetic on a 0/1 factor costs less (B1 on one thread: 2.14 -> 1.84 ms per
+computing both cases and choosing costs less (B1 on one thread: 2.14 -> 1.84 ms per
 step). Branches on settings (the model, the dashpot mode) are predicted well.
 One contact's law is a chain of dependent square roots and divisions that the
 processor cannot overlap with the next contact's inside one long loop body; run
@@ -1436,19 +1436,17 @@ def _chunk_wall_sums(WC, Wl, B, props, c, wsum):
 
 
 @njit(cache=True)
-def sum_wall_loads(WC, Wl, B, wsum):
+def sum_wall_loads(Wl, wsum):
     """Total force, torque about the centre, contact count and stiffness per wall: the
-    chunks' sums (:func:`_chunk_wall_sums`) added in chunk order."""
+    chunks' sums (:func:`_chunk_wall_sums`; every cycle writes every chunk's) added in
+    chunk order."""
     nw = Wl.material.shape[0]
-    n = B.pos.shape[0]
     for w in range(nw):
         Wl.force[w, :] = 0.0
         Wl.torque[w, :] = 0.0
         Wl.n_contacts[w] = 0
         Wl.sum_kn[w] = 0.0
     for c in range(wsum.shape[0]):
-        if WC.row_ptr[min(n, (c + 1) * CHUNK)] == WC.row_ptr[c * CHUNK]:
-            continue
         for w in range(nw):
             for d in range(3):
                 Wl.force[w, d] += wsum[c, w, d]
@@ -1458,10 +1456,10 @@ def sum_wall_loads(WC, Wl, B, wsum):
 
 
 @njit(cache=True)
-def advance_walls(WC, Wl, B, dt, wsum):
+def advance_walls(Wl, dt, wsum):
     """Measure wall loads (``wsum``: the chunks' sums), update servos (physics.md 6),
     move walls."""
-    sum_wall_loads(WC, Wl, B, wsum)
+    sum_wall_loads(Wl, wsum)
     nw = Wl.material.shape[0]
     for w in range(nw):
         if Wl.servo_on[w]:
@@ -1617,7 +1615,7 @@ def run_cycles(B, C, A, WC, Wl, props, gravity, dt, skin, active_skin, nsteps, c
         else:
             cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_material,
                         late, late_chunks, s == nsteps - 1, wsum)
-        dw = advance_walls(WC, Wl, B, dt, wsum)
+        dw = advance_walls(Wl, dt, wsum)
         if dw > 0.0:
             wall_disp[0] = dw
         dmax2 = 0.0
