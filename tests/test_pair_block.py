@@ -12,8 +12,8 @@ from agridem.engine.contact import F_ACTIVE, F_NORMAL, F_SLIP, law_flag, linear_
 
 @njit(fastmath=K.FAST, error_model="numpy")
 def _one_at_a_time(S, G, nb, dt):
-    """linear_law, contact by contact, on the columns of a law block (the walls' path,
-    compiled with the same floating-point flags), with the block's geometry ``G``."""
+    """linear_law, contact by contact, on the columns of a law block (compiled with the
+    same floating-point flags), with the block's geometry ``G``."""
     out = np.empty((10, nb))
     for s in range(nb):
         flag = np.uint8((F_ACTIVE if S[K._WAS_ACTIVE + s] != 0.0 else 0)
@@ -94,6 +94,36 @@ def _random_block(rng, nb):
     return S
 
 
+@pytest.mark.parametrize("nb", [K.PAIR_BLOCK, 7])
+def test_the_law_on_the_walls_geometry_is_the_law_contact_by_contact(nb):
+    # The walls fill the law's geometry columns themselves (any normal, any gap); the
+    # pair pass computes them from the two balls.
+    rng = np.random.default_rng(13)
+    slides = []
+    for _ in range(20):
+        S = _random_block(rng, nb)
+        S[K._BONDED:K._BONDED + nb] = 0.0  # a wall contact is never bonded
+        O = np.full(K._LAW_OUT, np.nan)
+        n = rng.normal(size=(nb, 3))
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        for q, v in zip((K._ONX, K._ONY, K._ONZ), n.T):
+            O[q:q + nb] = v
+        O[K._OGAP:K._OGAP + nb] = rng.uniform(-1.5e-6, 1e-6, nb)
+        for q in (K._ODDX, K._ODDY, K._ODDZ):
+            O[q:q + nb] = rng.normal(0.0, 1e-7, nb)
+        O[K._OTWIST:K._OTWIST + nb] = rng.normal(0.0, 4e-5, nb)
+        geometry = O.copy()
+        K._block_law(S, O, nb, 2e-6)
+        ref = _one_at_a_time(S, geometry, nb, 2e-6)
+        touching = geometry[K._OGAP:K._OGAP + nb] <= S[K._RGAP:K._RGAP + nb]
+        for q, row in enumerate((K._SLIP, K._OFSX, K._OFSY, K._OFSZ, K._OFN, K._ESLIP, K._EDASH,
+                                 K._OTX, K._OTY, K._OTZ)):
+            np.testing.assert_allclose(O[row:row + nb][touching], ref[q][touching],
+                                       rtol=1e-12, atol=1e-18)
+        slides.extend(ref[0][touching])
+    assert 0.1 < np.mean(slides) < 0.9
+
+
 @pytest.mark.parametrize("nb", [K.PAIR_BLOCK, 7])  # a full block and a vector remainder
 def test_the_vectorized_law_is_the_law_contact_by_contact(nb):
     rng = np.random.default_rng(11)
@@ -120,7 +150,7 @@ def test_the_vectorized_law_is_the_law_contact_by_contact(nb):
         names = (K._SLIP, K._OFSX, K._OFSY, K._OFSZ, K._OFN, K._ESLIP, K._EDASH, K._OTX,
                  K._OTY, K._OTZ)
         for q, row in enumerate(names):
-            # The walls' scalar path may contract a multiply-add differently: last bits.
+            # One contact at a time may contract a multiply-add differently: last bits.
             np.testing.assert_allclose(O[row:row + nb][touching], ref[q][touching],
                                        rtol=1e-12, atol=1e-18)
         slides.extend(ref[0][touching])

@@ -16,8 +16,9 @@ dashpot dissipation; the loops accumulate them (per ball for ball-ball contacts,
 per contact for wall contacts).
 
 :func:`law_core` is the law without a branch (every case computed, the right one
-picked by a select), so that the pair pass runs it over a block of contacts in
-vector instructions; :func:`linear_law` wraps it for one contact (the walls).
+picked by a select), so that the cycle runs it over blocks of contacts (pairs and
+wall contacts) in vector instructions; :func:`linear_law` wraps it for one contact,
+with the reset beyond the reference gap (the tests' contact-by-contact reference).
 """
 from __future__ import annotations
 
@@ -59,12 +60,11 @@ def pick(cond, a, b):
     """``a`` if ``cond`` else ``b``, both already computed: a select, not a branch.
 
     The callers compute both cases before choosing, so LLVM sees a choice between
-    two values, which the vectorized block loop of the pair pass makes a blend
-    (one instruction). The 0/1-factor arithmetic used before (``a w + b (1 - w)``,
+    two values, which the vectorized block loops make a blend (one instruction). The 0/1-factor arithmetic used before (``a w + b (1 - w)``,
     exact for finite values) took three, 20 % of the law's vector loop (333 -> 276
     instructions per four contacts; the law alone 15.9 -> 13.2 ns a contact, best
-    of 3 x 7 runs), and it made ``nan`` of an unpicked ``inf``. The scalar wall law
-    measured the same either way (0.10 ms a step for B1's 1,640 wall candidates)."""
+    of 3 x 7 runs), and it made ``nan`` of an unpicked ``inf``. The wall law, scalar
+    then, measured the same either way (0.10 ms a step for B1's 1,640 wall candidates)."""
     return a if cond else b
 
 

@@ -10,9 +10,10 @@ A cycle is, over flat arrays:
    n x force, arms) is stored once, as one record, and end1's share is summed,
    after gravity, into ball ``i``;
 2. the ball work (:func:`advance_balls`) - every ball: gather the pairs where it
-   is end2 in a fixed order, resolve and compute its wall contacts, apply local
-   damping, kick and drift. Each wall contact belongs to one ball, so nothing is
-   written by two threads and the result is independent of the thread count;
+   is end2 in a fixed order; resolve its wall contacts with the walls' shapes and
+   run their law in blocks, as the pair work does; apply local damping, kick and
+   drift. Each wall contact belongs to one ball, so nothing is written by two
+   threads and the result is independent of the thread count;
 3. :func:`advance_walls` - serial and small: add up the chunks' wall loads (each
    chunk's ball work sums its own, :func:`_chunk_wall_sums`), run the servos, move
    the walls.
@@ -81,7 +82,6 @@ from agridem.engine.contact import (
     law_flag,
     law_open,
     law_props,
-    linear_law,
 )
 from agridem.engine.geometry import TRIANGLE, piece_contact, piece_row
 from agridem.engine.pbond import BONDED, bond_law, bond_props
@@ -494,15 +494,33 @@ def _law_sweep(S, O, nb, dt):
         u2x = S[_V2X + s] - aj * (wj1 * nz - wj2 * ny)
         u2y = S[_V2Y + s] - aj * (wj2 * nx - wj0 * nz)
         u2z = S[_V2Z + s] - aj * (wj0 * ny - wj1 * nx)
-        ddx = (u2x - u1x) * dt
-        ddy = (u2y - u1y) * dt
-        ddz = (u2z - u1z) * dt
-        twist = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+        O[_ONX + s] = nx
+        O[_ONY + s] = ny
+        O[_ONZ + s] = nz
+        O[_OGAP + s] = gap
+        O[_OAI + s] = ai
+        O[_OAJ + s] = aj
+        O[_ODDX + s] = (u2x - u1x) * dt
+        O[_ODDY + s] = (u2y - u1y) * dt
+        O[_ODDZ + s] = (u2z - u1z) * dt
+        O[_OTWIST + s] = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
+    _block_law(S, O, nb, dt)
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def _block_law(S, O, nb, dt):
+    """:func:`law_core` for the ``nb`` contacts of a block: properties and stored
+    state from ``S``, the geometry (gap, normal, displacement increment, twist) from
+    ``O``, the results into ``O``; in vector instructions (:func:`_law_sweep`). The
+    pair pass's geometry and the walls' are computed apart (:func:`_law_sweep`,
+    :func:`_advance_chunk`), and both come here: one law, compiled once."""
+    for s in range(nb):
         slip, fx, fy, fz, fn, e_slip, e_dash, tx, ty, tz = law_core(
             S[_KN + s], S[_KS + s], S[_MU + s], S[_BETA_N + s], S[_BETA_S + s],
             S[_DP_MODE + s], S[_RGAP + s], S[_LIN_MODE + s], S[_WAS_ACTIVE + s] != 0.0,
             S[_HAS_NORMAL + s] != 0.0, S[_FSX + s], S[_FSY + s], S[_FSZ + s], S[_FN0 + s],
-            S[_NOX + s], S[_NOY + s], S[_NOZ + s], gap, nx, ny, nz, ddx, ddy, ddz, twist,
+            S[_NOX + s], S[_NOY + s], S[_NOZ + s], O[_OGAP + s], O[_ONX + s], O[_ONY + s],
+            O[_ONZ + s], O[_ODDX + s], O[_ODDY + s], O[_ODDZ + s], O[_OTWIST + s],
             S[_IMS + s], dt, S[_BONDED + s] != 0.0)
         O[_SLIP + s] = 1.0 if slip else 0.0
         O[_OFSX + s] = fx
@@ -514,16 +532,13 @@ def _law_sweep(S, O, nb, dt):
         O[_OTX + s] = tx
         O[_OTY + s] = ty
         O[_OTZ + s] = tz
-        O[_ONX + s] = nx
-        O[_ONY + s] = ny
-        O[_ONZ + s] = nz
-        O[_OGAP + s] = gap
-        O[_OAI + s] = ai
-        O[_OAJ + s] = aj
-        O[_ODDX + s] = ddx
-        O[_ODDY + s] = ddy
-        O[_ODDZ + s] = ddz
-        O[_OTWIST + s] = twist
+
+
+# The wall contacts' block (:func:`_advance_chunk`) is the pair pass's, with the
+# walls' geometry written straight into the law's geometry columns; the contact
+# point and the wall's velocity there, which the stores need, go where the pair pass
+# keeps the two balls' data.
+_WCX, _WCY, _WCZ, _WU2X, _WU2Y, _WU2Z = range(_DX, _DX + 6 * PAIR_BLOCK, PAIR_BLOCK)
 
 
 @njit(cache=True, inline="always")
@@ -970,8 +985,10 @@ def advance_balls(B, C, A, F, WC, Wl, props, dt, chunk_max, parts, wsum):
     """
     every = np.zeros(B.pos.shape[0], np.uint8)
     for p in prange(parts.shape[0] - 1):
+        S, O, SK, SQ, SI = pair_scratch()
         for c in range(parts[p], parts[p + 1]):
-            _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, every, 0, True, wsum)
+            _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, every, 0, True, wsum, S,
+                           O, SQ, SI)
 
 
 @njit(cache=True, parallel=True)
@@ -996,10 +1013,11 @@ def cycle_balls(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, parts, one_ma
                       parts[p + 1], one_material, late, accel, wsum)
     if nparts > 1:
         for p in prange(nparts):
+            S, O, SK, SQ, SI = pair_scratch()
             for c in range(parts[p], parts[p + 1]):
                 if late_chunks[c] != 0:
                     _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 1, accel,
-                                   wsum)
+                                   wsum, S, O, SQ, SI)
 
 
 @njit(cache=True)
@@ -1018,7 +1036,8 @@ def _sweep_chunks(B, C, A, F, WC, Wl, props, gravity, dt, chunk_max, c0, c1, one
     for c in range(c0, c1):
         _pair_rows(B, C, A, F, props, gravity, dt, min(n, c * CHUNK), min(n, (c + 1) * CHUNK),
                    one_material, S, O, SK, SQ, SI)
-        _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 0, accel, wsum)
+        _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, 0, accel, wsum, S, O,
+                       SQ, SI)
 
 
 @njit(cache=True)
@@ -1044,7 +1063,8 @@ def mark_late(C, A, parts, late, late_chunks):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, accel, wsum):
+def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, accel, wsum, S, O,
+                   SQ, SI):
     """:func:`advance_balls` for the balls ``i`` of chunk ``c`` with ``late[i] ==
     phase`` (:func:`cycle_balls`); phase 1 merges its maxima into ``chunk_max[c]``.
 
@@ -1145,95 +1165,162 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
             tx, ty, tz = _bond_moments(A, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
         _set3(b_force, i, fx, fy, fz)
         _set3(b_torque, i, tx, ty, tz)
+    # The wall contacts, in blocks as in the pair pass: a scalar sweep that resolves
+    # each ball's contacts with its walls' shapes and lists those within the reference
+    # gap, the law over the block in vector instructions (:func:`_block_law`; one
+    # contact at a time, it was a chain of square roots and divisions), and a scalar
+    # sweep of the stores and the ball's share, in row order. B1's settled bed, one
+    # thread: its 1,640 wall candidates 0.11 -> 0.09 ms a step.
+    ball = lo
+    wk = 0
+    wk1 = 0
+    x = y = z = r = im = v0 = v1 = v2 = w0x = w0y = w0z = 0.0
+    mi = np.uint32(0)
+    i = np.uint32(0)
+    while True:
+        nb = 0
+        while nb < PAIR_BLOCK and (wk < wk1 or ball < hi):
+            if wk == wk1:
+                # The next ball: all its candidates' geometry first (the facets are
+                # resolved together), and its own data once.
+                i = np.uint32(ball)
+                ball += 1
+                if late[i] != phase:
+                    continue
+                wk = w_row_ptr[i]
+                wk1 = w_row_ptr[i + 1]
+                if wk == wk1:
+                    continue
+                x, y, z = _get3(b_pos, i)
+                r = b_radius[i]
+                kept_facets = 0
+                mi = np.uint32(b_material[i])
+                for q in range(wk, wk1):
+                    k = np.uint32(q)
+                    pc = np.uint32(w_piece[k])
+                    qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
+                        w_ptype[pc], piece_row(w_geom, pc), w_pflags[pc], x, y, z, r)
+                    _set3(w_q, k, qx, qy, qz)
+                    _set3(w_nrm, k, nx, ny, nz)
+                    w_gap[k] = gap
+                    w_feature[k] = feat if ok else -1
+                    rgap = props[mi, wl_material[w_pwall[pc]], P_RGAP]
+                    w_keep[k] = 1 if (ok and gap <= rgap) else 0
+                    if w_ptype[pc] == TRIANGLE and w_keep[k] == 1:
+                        kept_facets += 1
+                # With at most one facet in reach there is nothing to resolve: a facet
+                # that would make an edge/vertex contact redundant is nearer, so it is
+                # in reach too.
+                if kept_facets >= 2:
+                    _resolve_facets(w_piece, w_feature, w_keep, w_cflag, WC.q, WC.fs, w_fn,
+                                    WC.nold, w_ptype, w_pwall, w_pvid, wk, wk1, r)
+                im = b_inv_mass[i]
+                v0, v1, v2 = _get3(b_vel, i)
+                w0x, w0y, w0z = _get3(b_spin, i)
+                continue
+            k = np.uint32(wk)
+            wk += 1
+            if w_keep[k] == 0:
+                if w_cflag[k] != 0:
+                    w_cflag[k] = 0
+                    w_fn[k] = 0.0
+                    for d in range(3):
+                        w_fs[3 * k + d] = 0.0
+                _set3(w_force, k, 0.0, 0.0, 0.0)
+                w_arm[k] = 0.0
+                continue
+            col = nb & (PAIR_BLOCK - 1)
+            pc = np.uint32(w_piece[k])
+            w = np.uint32(w_pwall[pc])
+            _block_props(S, col, props, mi, np.uint32(wl_material[w]))
+            nx, ny, nz = _get3(w_nrm, k)
+            gap = w_gap[k]
+            a = r + 0.5 * gap
+            cx = x + a * nx
+            cy = y + a * ny
+            cz = z + a * nz
+            u1x = v0 + a * (w0y * nz - w0z * ny)
+            u1y = v1 + a * (w0z * nx - w0x * nz)
+            u1z = v2 + a * (w0x * ny - w0y * nx)
+            # Velocity of the wall's material point at the contact point.
+            s0 = wl_spin[w, 0]
+            s1 = wl_spin[w, 1]
+            s2 = wl_spin[w, 2]
+            rcx = cx - wl_center[w, 0]
+            rcy = cy - wl_center[w, 1]
+            rcz = cz - wl_center[w, 2]
+            u2x = wl_velocity[w, 0] + s1 * rcz - s2 * rcy
+            u2y = wl_velocity[w, 1] + s2 * rcx - s0 * rcz
+            u2z = wl_velocity[w, 2] + s0 * rcy - s1 * rcx
+            flag = w_cflag[k]
+            S[_WAS_ACTIVE + col] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
+            S[_HAS_NORMAL + col] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
+            S[_FSX + col] = w_fs[3 * k]
+            S[_FSY + col] = w_fs[3 * k + 1]
+            S[_FSZ + col] = w_fs[3 * k + 2]
+            S[_FN0 + col] = w_fn[k]
+            S[_NOX + col] = w_nold[3 * k]
+            S[_NOY + col] = w_nold[3 * k + 1]
+            S[_NOZ + col] = w_nold[3 * k + 2]
+            S[_IMS + col] = im
+            S[_BONDED + col] = 0.0
+            O[_OGAP + col] = gap
+            O[_ONX + col] = nx
+            O[_ONY + col] = ny
+            O[_ONZ + col] = nz
+            O[_ODDX + col] = (u2x - u1x) * dt
+            O[_ODDY + col] = (u2y - u1y) * dt
+            O[_ODDZ + col] = (u2z - u1z) * dt
+            O[_OTWIST + col] = 0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt
+            O[_OAI + col] = a
+            S[_WCX + col] = cx
+            S[_WCY + col] = cy
+            S[_WCZ + col] = cz
+            S[_WU2X + col] = u2x
+            S[_WU2Y + col] = u2y
+            S[_WU2Z + col] = u2z
+            SQ[col] = k
+            SI[col] = i
+            nb += 1
+        if nb == 0:
+            break
+        _block_law(S, O, nb, dt)
+        for s in range(nb):
+            k = np.uint32(SQ[s])
+            j = np.uint32(SI[s])
+            _set3(w_fs, k, O[_OFSX + s], O[_OFSY + s], O[_OFSZ + s])
+            w_fn[k] = O[_OFN + s]
+            w_e_slip[k] += O[_ESLIP + s]
+            e_dash = O[_EDASH + s]
+            if e_dash != 0.0:
+                w_e_dash[k] += e_dash
+            nx = O[_ONX + s]
+            ny = O[_ONY + s]
+            nz = O[_ONZ + s]
+            _set3(w_nold, k, nx, ny, nz)
+            w_cflag[k] = law_flag(w_cflag[k], O[_SLIP + s] != 0.0) | F_NORMAL
+            gx = O[_OTX + s]
+            gy = O[_OTY + s]
+            gz = O[_OTZ + s]
+            a = O[_OAI + s]
+            _set3(w_force, k, gx, gy, gz)
+            w_arm[k] = a
+            _set3(w_point, k, S[_WCX + s], S[_WCY + s], S[_WCZ + s])
+            w_e_work[k] -= (gx * S[_WU2X + s] + gy * S[_WU2Y + s] + gz * S[_WU2Z + s]) * dt
+            b_force[3 * j] -= gx
+            b_force[3 * j + 1] -= gy
+            b_force[3 * j + 2] -= gz
+            b_torque[3 * j] -= a * (ny * gz - nz * gy)
+            b_torque[3 * j + 1] -= a * (nz * gx - nx * gz)
+            b_torque[3 * j + 2] -= a * (nx * gy - ny * gx)
+        if nb < PAIR_BLOCK:
+            break
     for ball in range(lo, hi):
         i = np.uint32(ball)
         if late[i] != phase:
             continue
         fx, fy, fz = _get3(b_force, i)
         tx, ty, tz = _get3(b_torque, i)
-        # Wall contacts of ball i.
-        w0 = w_row_ptr[i]
-        w1 = w_row_ptr[i + 1]
-        if w1 > w0:
-            x, y, z = _get3(b_pos, i)
-            r = b_radius[i]
-            kept_facets = 0
-            mi = np.uint32(b_material[i])
-            for wk in range(w0, w1):
-                k = np.uint32(wk)
-                pc = np.uint32(w_piece[k])
-                qx, qy, qz, nx, ny, nz, gap, feat, ok = piece_contact(
-                    w_ptype[pc], piece_row(w_geom, pc), w_pflags[pc], x, y, z, r)
-                _set3(w_q, k, qx, qy, qz)
-                _set3(w_nrm, k, nx, ny, nz)
-                w_gap[k] = gap
-                w_feature[k] = feat if ok else -1
-                rgap = props[mi, wl_material[w_pwall[pc]], P_RGAP]
-                w_keep[k] = 1 if (ok and gap <= rgap) else 0
-                if w_ptype[pc] == TRIANGLE and w_keep[k] == 1:
-                    kept_facets += 1
-            # With at most one facet in reach there is nothing to resolve: a facet that
-            # would make an edge/vertex contact redundant is nearer, so it is in reach too.
-            if kept_facets >= 2:
-                _resolve_facets(w_piece, w_feature, w_keep, w_cflag, WC.q, WC.fs, w_fn, WC.nold,
-                                w_ptype, w_pwall, w_pvid, w0, w1, r)
-            for wk in range(w0, w1):
-                k = np.uint32(wk)
-                pc = np.uint32(w_piece[k])
-                w = np.uint32(w_pwall[pc])
-                pw = law_props(props, mi, wl_material[w])
-                if w_keep[k] == 0:
-                    if w_cflag[k] != 0:
-                        w_cflag[k] = 0
-                        w_fn[k] = 0.0
-                        for d in range(3):
-                            w_fs[3 * k + d] = 0.0
-                    _set3(w_force, k, 0.0, 0.0, 0.0)
-                    w_arm[k] = 0.0
-                    continue
-                nx, ny, nz = _get3(w_nrm, k)
-                gap = w_gap[k]
-                a = r + 0.5 * gap
-                cx = x + a * nx
-                cy = y + a * ny
-                cz = z + a * nz
-                w0x, w0y, w0z = _get3(b_spin, i)
-                u1x = b_vel[3 * i] + a * (w0y * nz - w0z * ny)
-                u1y = b_vel[3 * i + 1] + a * (w0z * nx - w0x * nz)
-                u1z = b_vel[3 * i + 2] + a * (w0x * ny - w0y * nx)
-                # Velocity of the wall's material point at the contact point.
-                s0 = wl_spin[w, 0]
-                s1 = wl_spin[w, 1]
-                s2 = wl_spin[w, 2]
-                rcx = cx - wl_center[w, 0]
-                rcy = cy - wl_center[w, 1]
-                rcz = cz - wl_center[w, 2]
-                u2x = wl_velocity[w, 0] + s1 * rcz - s2 * rcy
-                u2y = wl_velocity[w, 1] + s2 * rcx - s0 * rcz
-                u2z = wl_velocity[w, 2] + s0 * rcy - s1 * rcx
-                twist = 0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt
-                flag, sx, sy, sz, fn, e_slip, e_dash, gx, gy, gz = linear_law(
-                    pw, w_cflag[k], w_fs[3 * k], w_fs[3 * k + 1], w_fs[3 * k + 2], w_fn[k],
-                    w_nold[3 * k], w_nold[3 * k + 1], w_nold[3 * k + 2], gap, nx, ny, nz,
-                    (u2x - u1x) * dt, (u2y - u1y) * dt, (u2z - u1z) * dt, twist, b_inv_mass[i],
-                    dt, False)
-                _set3(w_fs, k, sx, sy, sz)
-                w_fn[k] = fn
-                w_e_slip[k] += e_slip
-                if e_dash != 0.0:
-                    w_e_dash[k] += e_dash
-                _set3(w_nold, k, nx, ny, nz)
-                w_cflag[k] = flag | F_NORMAL
-                _set3(w_force, k, gx, gy, gz)
-                w_arm[k] = a
-                _set3(w_point, k, cx, cy, cz)
-                w_e_work[k] -= (gx * u2x + gy * u2y + gz * u2z) * dt
-                fx -= gx
-                fy -= gy
-                fz -= gz
-                tx -= a * (ny * gz - nz * gy)
-                ty -= a * (nz * gx - nx * gz)
-                tz -= a * (nx * gy - ny * gx)
         # Local damping, kick, drift. Every load comes before every store: numba cannot
         # tell that the arrays do not overlap, so a store in between forces the later
         # loads to wait for it (this ordering made the pass 3x faster on B1).
@@ -1255,8 +1342,6 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
         px += dt * vx
         py += dt * vy
         pz += dt * vz
-        _set3(b_force, i, fx, fy, fz)
-        _set3(b_torque, i, tx, ty, tz)
         if accel:
             _set3(b_accel, i, ax, ay, az)
             _set3(b_ang_accel, i, wx, wy, wz)
