@@ -377,3 +377,25 @@ def test_wall_rows_longer_than_the_scratch_are_searched_again():
                 want.append(p)
         got = wc.piece[wc.row_ptr[i]:wc.row_ptr[i + 1]].tolist()
         assert got == sorted(want)
+
+
+def test_pair_rows_hold_exactly_the_candidates_whatever_their_length():
+    # A wide skin makes rows longer than the counting pass keeps (neighbor.ROW_CAP):
+    # those are searched again. Every row holds the j > i within reach, sorted.
+    rng = np.random.default_rng(5)
+    sim = Simulation(gravity=(0, 0, 0), dt=1e-6, skin=1.5e-3)
+    sim.add_material(Material("grain", kn=1e4, ks=1e4, mu=0.5, density=1000.0))
+    g = np.arange(9) * 2.3e-3
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    pos = pos + rng.uniform(-0.1e-3, 0.1e-3, pos.shape)
+    radius = rng.uniform(0.8e-3, 1.1e-3, len(pos))
+    sim.add_balls(pos, radius, "grain")
+    sim.rebuild_neighbours()
+    pairs, b = sim.pairs, sim.balls
+    lengths = np.diff(pairs.row_ptr)
+    assert lengths.max() > neighbor.ROW_CAP and (lengths <= neighbor.ROW_CAP).mean() > 0.05
+    d = np.linalg.norm(b.pos[:, None] - b.pos[None], axis=2)
+    reach = b.radius[:, None] + b.radius[None] + sim._margin()
+    for i in range(sim.n_balls):
+        want = [j for j in range(i + 1, sim.n_balls) if d[i, j] < reach[i, j]]
+        assert pairs.pj[pairs.row_ptr[i]:pairs.row_ptr[i + 1]].tolist() == want

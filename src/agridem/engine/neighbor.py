@@ -27,9 +27,10 @@ from agridem.engine.pbond import BONDED, BROKEN_SHEAR, BROKEN_TENSION
 ROWS = 256
 # Candidates per ball kept by the counting pass: rows no longer than this are copied
 # from the scratch instead of searching a second time. A row holds only the pairs
-# i < j: in B1's settled bed, skin a quarter diameter, 3 on average and at most 10,
-# so the few longer rows are searched again and the scratch stays small (it is the
-# largest array of a build).
+# i < j: in B1's settled bed, skin a quarter diameter, 4.5 on average and at most 10,
+# so the longer rows (a quarter) are searched again and the scratch stays small (it is
+# the largest array of a build). The scratch has one column more, which takes the
+# counting pass's unconditional writes of misses and overflow.
 ROW_CAP = 6
 # The same for the ball-wall rows: most balls have none, a box corner gives three, a
 # ball next to a mesh a dozen or so (searched again: B1's 160,000 balls needed 7.7 MB
@@ -144,18 +145,21 @@ def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin,
                     c = (zz * dims[1] + yy) * dims[0] + xx
                     for q in range(cell_start[c], cell_start[c + 1]):
                         j = order[q]
-                        if j <= i:
-                            continue
                         ex = pos[j, 0] - xi
                         ey = pos[j, 1] - yi
                         ez = pos[j, 2] - zi
                         reach = ri + radius[j] + margin
-                        if ex * ex + ey * ey + ez * ez < reach * reach:
-                            if fill:
+                        # No branch on the outcome while counting (a neighbour is as
+                        # likely as not, so the branches were mispredicted about
+                        # every other ball): the scratch's last column takes the
+                        # misses and the overflow.
+                        hit = (j > i) & (ex * ex + ey * ey + ez * ez < reach * reach)
+                        if fill:
+                            if hit:
                                 pj[base + cnt] = j
-                            elif cnt < ROW_CAP:
-                                scratch[i, cnt] = j
-                            cnt += 1
+                        else:
+                            scratch[i, min(cnt, ROW_CAP)] = j
+                        cnt += hit
         if has_bonds and i < old_row_ptr.shape[0] - 1:
             # An intact bond keeps its pair in the list however far it stretches.
             for k in range(old_row_ptr[i], old_row_ptr[i + 1]):
@@ -163,8 +167,8 @@ def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin,
                 if old_bstate[k] == BONDED and not _is_candidate(pos, radius, i, j, margin):
                     if fill:
                         pj[base + cnt] = j
-                    elif cnt < ROW_CAP:
-                        scratch[i, cnt] = j
+                    else:
+                        scratch[i, min(cnt, ROW_CAP)] = j
                     cnt += 1
         if fill:
             _sort_row(pj, base, base + cnt)
@@ -412,7 +416,7 @@ def build_pairs(B: Balls, old: Pairs | dict, margin: float, bonds: bool,
         cs *= 2.0
         lo, dims = _grid(B.pos, cs)
     cell_start, order = bin_balls(B.pos, lo, cs, dims)
-    scratch = np.empty((n, ROW_CAP), np.int32)
+    scratch = np.empty((n, ROW_CAP + 1), np.int32)
     counts = np.empty(n, np.int32)
     old_rows = (old["row_ptr"], old["pj"], old["bstate"])
     _pair_rows(B.pos, B.radius, lo, cs, dims, cell_start, order, margin, *old_rows,
