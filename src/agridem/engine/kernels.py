@@ -1171,7 +1171,8 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
     # contact at a time, it was a chain of square roots and divisions), and a scalar
     # sweep of the stores and the ball's share, in row order. B1's settled bed, one
     # thread: its 1,640 wall candidates 0.11 -> 0.09 ms a step.
-    ball = lo
+    # A chunk without wall candidates (most, inside a big bed) skips the ball loop.
+    ball = lo if w_row_ptr[hi] > w_row_ptr[lo] else hi
     wk = 0
     wk1 = 0
     x = y = z = r = im = v0 = v1 = v2 = w0x = w0y = w0z = 0.0
