@@ -1349,7 +1349,11 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
         _set3(b_vel, i, vx, vy, vz)
         _set3(b_spin, i, sx, sy, sz)
         _set3(b_pos, i, px, py, pz)
-        b_e_damp[i] += ((e0 + e3) + (e1 + e4)) + (e2 + e5)
+        e_damp = ((e0 + e3) + (e1 + e4)) + (e2 + e5)
+        if e_damp != 0.0:
+            # Without local damping (B1's dashpots) the sum stays as it is: 16 bytes a
+            # ball a step less to move, which counts where the balls outgrow the caches.
+            b_e_damp[i] += e_damp
         ex = px - bx
         ey = py - by
         ez = pz - bz
