@@ -60,10 +60,11 @@ def pick(cond, a, b):
     """``a`` if ``cond`` else ``b``, both already computed: a select, not a branch.
 
     The callers compute both cases before choosing, so LLVM sees a choice between
-    two values, which the vectorized block loops make a blend (one instruction). The 0/1-factor arithmetic used before (``a w + b (1 - w)``,
-    exact for finite values) took three, 20 % of the law's vector loop (333 -> 276
-    instructions per four contacts; the law alone 15.9 -> 13.2 ns a contact, best
-    of 3 x 7 runs), and it made ``nan`` of an unpicked ``inf``. The wall law, scalar
+    two values, which the vectorized block loops make a blend (one instruction).
+    The 0/1-factor arithmetic used before (``a w + b (1 - w)``, exact for finite
+    values) took three, 20 % of the law's vector loop (333 -> 276 instructions per
+    four contacts; the law alone 15.9 -> 13.2 ns a contact, best of 3 x 7 runs),
+    and it made ``nan`` of an unpicked ``inf``. The wall law, scalar
     then, measured the same either way (0.10 ms a step for B1's 1,640 wall candidates)."""
     return a if cond else b
 

@@ -494,17 +494,26 @@ def _law_sweep(S, O, nb, dt):
         u2x = S[_V2X + s] - aj * (wj1 * nz - wj2 * ny)
         u2y = S[_V2Y + s] - aj * (wj2 * nx - wj0 * nz)
         u2z = S[_V2Z + s] - aj * (wj0 * ny - wj1 * nx)
-        O[_ONX + s] = nx
-        O[_ONY + s] = ny
-        O[_ONZ + s] = nz
-        O[_OGAP + s] = gap
-        O[_OAI + s] = ai
+        _block_geometry(O, s, gap, nx, ny, nz, ai, (u2x - u1x) * dt, (u2y - u1y) * dt,
+                        (u2z - u1z) * dt,
+                        0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt)
         O[_OAJ + s] = aj
-        O[_ODDX + s] = (u2x - u1x) * dt
-        O[_ODDY + s] = (u2y - u1y) * dt
-        O[_ODDZ + s] = (u2z - u1z) * dt
-        O[_OTWIST + s] = 0.5 * ((wi0 + wj0) * nx + (wi1 + wj1) * ny + (wi2 + wj2) * nz) * dt
     _block_law(S, O, nb, dt)
+
+
+@njit(cache=True, inline="always")
+def _block_geometry(O, s, gap, nx, ny, nz, arm, ddx, ddy, ddz, twist):
+    """A contact's geometry and relative motion into column ``s`` of a block's
+    results, where :func:`_block_law` reads them (``arm``: end1's)."""
+    O[_OGAP + s] = gap
+    O[_ONX + s] = nx
+    O[_ONY + s] = ny
+    O[_ONZ + s] = nz
+    O[_OAI + s] = arm
+    O[_ODDX + s] = ddx
+    O[_ODDY + s] = ddy
+    O[_ODDZ + s] = ddz
+    O[_OTWIST + s] = twist
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -554,6 +563,21 @@ def _block_props(S, s, props, mi, mj):
     S[_DP_MODE + s] = mode
     S[_RGAP + s] = rgap
     S[_LIN_MODE + s] = lin_mode
+
+
+@njit(cache=True, inline="always")
+def _block_state(S, s, flag, fsx, fsy, fsz, fn, nox, noy, noz):
+    """A contact's stored state (flags, shear force, linear normal force, the last
+    step's normal) into column ``s`` of a block."""
+    S[_WAS_ACTIVE + s] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
+    S[_HAS_NORMAL + s] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
+    S[_FSX + s] = fsx
+    S[_FSY + s] = fsy
+    S[_FSZ + s] = fsz
+    S[_FN0 + s] = fn
+    S[_NOX + s] = nox
+    S[_NOY + s] = noy
+    S[_NOZ + s] = noz
 
 
 @njit(cache=True)
@@ -687,15 +711,9 @@ def _pair_rows(B, C, A, F, props, gravity, dt, r0, r1, one_material, S, O, SK, S
             bonded = has_bonds and c_bstate[k] == BONDED
             flag = a_cflag[slot]
             touch = (((reach >= 0.0) & (d2 <= reach * reach)) | bonded) & (d2 != 0.0)
-            S[_WAS_ACTIVE + c] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
-            S[_HAS_NORMAL + c] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
-            S[_FSX + c] = a_fs[3 * slot]
-            S[_FSY + c] = a_fs[3 * slot + 1]
-            S[_FSZ + c] = a_fs[3 * slot + 2]
-            S[_FN0 + c] = a_fn[slot]
-            S[_NOX + c] = a_nold[3 * slot]
-            S[_NOY + c] = a_nold[3 * slot + 1]
-            S[_NOZ + c] = a_nold[3 * slot + 2]
+            _block_state(S, c, flag, a_fs[3 * slot], a_fs[3 * slot + 1], a_fs[3 * slot + 2],
+                         a_fn[slot], a_nold[3 * slot], a_nold[3 * slot + 1],
+                         a_nold[3 * slot + 2])
             S[_DX + c] = dx
             S[_DY + c] = dy
             S[_DZ + c] = dz
@@ -1254,26 +1272,13 @@ def _advance_chunk(B, C, A, F, WC, Wl, props, dt, chunk_max, c, late, phase, acc
             u2y = wl_velocity[w, 1] + s2 * rcx - s0 * rcz
             u2z = wl_velocity[w, 2] + s0 * rcy - s1 * rcx
             flag = w_cflag[k]
-            S[_WAS_ACTIVE + col] = 1.0 if (flag & F_ACTIVE) != 0 else 0.0
-            S[_HAS_NORMAL + col] = 1.0 if (flag & F_NORMAL) != 0 else 0.0
-            S[_FSX + col] = w_fs[3 * k]
-            S[_FSY + col] = w_fs[3 * k + 1]
-            S[_FSZ + col] = w_fs[3 * k + 2]
-            S[_FN0 + col] = w_fn[k]
-            S[_NOX + col] = w_nold[3 * k]
-            S[_NOY + col] = w_nold[3 * k + 1]
-            S[_NOZ + col] = w_nold[3 * k + 2]
+            _block_state(S, col, flag, w_fs[3 * k], w_fs[3 * k + 1], w_fs[3 * k + 2], w_fn[k],
+                         w_nold[3 * k], w_nold[3 * k + 1], w_nold[3 * k + 2])
             S[_IMS + col] = im
             S[_BONDED + col] = 0.0
-            O[_OGAP + col] = gap
-            O[_ONX + col] = nx
-            O[_ONY + col] = ny
-            O[_ONZ + col] = nz
-            O[_ODDX + col] = (u2x - u1x) * dt
-            O[_ODDY + col] = (u2y - u1y) * dt
-            O[_ODDZ + col] = (u2z - u1z) * dt
-            O[_OTWIST + col] = 0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt
-            O[_OAI + col] = a
+            _block_geometry(O, col, gap, nx, ny, nz, a, (u2x - u1x) * dt, (u2y - u1y) * dt,
+                            (u2z - u1z) * dt,
+                            0.5 * ((w0x + s0) * nx + (w0y + s1) * ny + (w0z + s2) * nz) * dt)
             S[_WCX + col] = cx
             S[_WCY + col] = cy
             S[_WCZ + col] = cz

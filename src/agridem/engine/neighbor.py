@@ -151,8 +151,8 @@ def _pair_rows_range(pos, radius, lo, cs, dims, cell_start, order, margin,
                         reach = ri + radius[j] + margin
                         # No branch on the outcome while counting (a neighbour is as
                         # likely as not, so the branches were mispredicted about
-                        # every other ball): the scratch's last column takes the
-                        # misses and the overflow.
+                        # every other candidate): the scratch's last column takes
+                        # the misses and the overflow.
                         hit = (j > i) & (ex * ex + ey * ey + ez * ez < reach * reach)
                         if fill:
                             if hit:
