@@ -89,6 +89,7 @@ class TaskOutcome:
     wall_s: float
     reused: bool
     observables: dict = field(default_factory=dict)
+    cpu_s: float = 0.0
 
 
 class _Bar:
@@ -268,7 +269,7 @@ class Campaign:
         return TaskOutcome(key=row.key, task=task, status=row.status, summary=row.summary or {},
                            out=Path(row.out) if row.out else self.out_dir(row.key),
                            error=row.error, wall_s=float(row.wall_s or 0.0), reused=reused,
-                           observables=row.observables or {})
+                           observables=row.observables or {}, cpu_s=float(row.cpu_s or 0.0))
 
 
 # ============================================================================ status

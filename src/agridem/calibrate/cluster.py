@@ -40,13 +40,21 @@ class DieWithDriver(WorkerPlugin):
             die_with_parent(self.driver_pid)
 
 
+def machine_cores() -> int:
+    """The cores this process may use (its CPU affinity: a batch job's share), else all."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def default_layout(workers: int | None, threads: int | None) -> tuple[int, int]:
     """(worker processes, numba threads each): all cores, one thread each by default.
 
     With only ``workers`` given the cores are shared out (``cores // workers``); with
     only ``threads``, ``cores // threads`` workers.
     """
-    cores = os.cpu_count() or 1
+    cores = machine_cores()
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"workers = {workers} is out of range (an integer >= 1)")
     if threads is not None and (not isinstance(threads, int) or threads < 1):

@@ -15,6 +15,7 @@ import typer
 
 from agridem._version import __version__
 from agridem.cli import bench, demo, dst, materials, rst, ucs, verify
+from agridem.cli import calibrate, campaign, sensitivity
 from agridem.errors import AgridemError, SimulationError
 
 __all__ = ["app", "main"]
@@ -47,6 +48,9 @@ app.command("demo", help=_first_line(demo.demo))(demo.demo)
 app.command("rst", help=_first_line(rst.rst))(rst.rst)
 app.command("ucs", help=_first_line(ucs.ucs))(ucs.ucs)
 app.command("dst", help=_first_line(dst.dst))(dst.dst)
+app.add_typer(campaign.campaign_app, name="campaign")
+app.command("sensitivity", help=_first_line(sensitivity.sensitivity))(sensitivity.sensitivity)
+app.command("calibrate", help=_first_line(calibrate.calibrate))(calibrate.calibrate)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,0 +1,84 @@
+"""``agridem sensitivity``: one microparameter at a time (paper Figures 8, 9, 13, 14).
+
+Usage::
+
+    agridem sensitivity --test rst --material flax --param k --values 7.5e2,2.5e3,7.5e3
+    agridem sensitivity --test dst --material flax --param mu --full --out sens_dst
+    agridem sensitivity --test rst --param mu --scheduler tcp://10.0.0.5:8786
+
+Every run is a task of the campaign in ``--campaign`` (default ``--out``), on a Dask
+LocalCluster (``--workers``) or an existing cluster (``--scheduler``); a command run
+again reuses what was done. Outputs in ``--out``: ``sensitivity_<test>_<param>.csv``,
+``.json`` and ``.png`` (the stress against the parameter, one line per normal stress).
+Without ``--values``, Table 3's range; the other parameters at their base values
+(:mod:`agridem.calibrate.sensitivity`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from agridem.cli.campaign import common_options, parse_floats
+
+__all__ = ["sensitivity"]
+
+
+def sensitivity(
+    test: str = typer.Option("rst", "--test", help="Lab test: rst (ring shear) or dst "
+                             "(direct shear)."),
+    material: str = typer.Option("flax", "--material", help="Crop residue of the paper."),
+    param: str = typer.Option("k", "--param", help="Microparameter: k, mu or mu_roll."),
+    values: Optional[str] = typer.Option(None, "--values", help="Values, comma separated "
+                                         "(default: Table 3's range)."),
+    quick: bool = typer.Option(True, "--quick/--full", help="Quick case (default) or the "
+                               "paper-size test."),
+    pressures: Optional[str] = typer.Option(None, "--pressures", help="Normal stresses (Pa); "
+                                            "default the test's."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the specimen generation."),
+    out: Path = typer.Option(Path("sensitivity_out"), "--out", help="Output directory."),
+    campaign_dir: Optional[Path] = typer.Option(None, "--campaign", help="Campaign folder "
+                                                "(store.sqlite, runs/); default --out."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of an existing "
+                                            "Dask scheduler (default: a LocalCluster)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="LocalCluster worker "
+                                          "processes (default: one per core)."),
+    threads: Optional[int] = typer.Option(None, "--threads", help="numba threads per worker."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress "
+                                  "bar."),
+) -> None:
+    """Sensitivity of the RST / DST stress to one microparameter, one line per normal stress."""
+    from agridem.calibrate.campaign import Campaign
+    from agridem.calibrate.sensitivity import check_options
+    from agridem.calibrate.sensitivity import sensitivity as run_sensitivity
+    from agridem.cli.options import parse_pressures
+    from agridem.presets import get_paper_material
+
+    vals = parse_floats(values, "--values") if values is not None else None
+    if test not in ("rst", "dst"):
+        from agridem.errors import ConfigError
+
+        raise ConfigError(f"--test = {test!r} is not one of rst, dst")
+    vals = check_options(test, param, vals)
+    get_paper_material(material)
+    fixed = {}
+    if pressures is not None:
+        fixed["pressures"] = parse_pressures(pressures)
+    folder = common_options(workers, threads, scheduler, out, campaign_dir)
+    typer.echo(f"sensitivity: {test} on {material}, {param} = "
+               f"{', '.join(f'{v:g}' for v in vals)}" + (" (quick case)" if quick else ""))
+    with Campaign(folder, scheduler=scheduler, workers=workers, threads_per_worker=threads,
+                  progress=progress, log=typer.echo) as campaign:
+        res = run_sensitivity(campaign, test, material, param, vals, quick=quick, seed=seed,
+                              **fixed)
+    files = res.write(out)
+    table = res.table
+    for value, group in table.groupby("value", sort=False):
+        taus = ", ".join(f"{t / 1e3:.3f}" for t in group["shear_stress_pa"])
+        phi = group["phi_deg"].iloc[0]
+        err = group["error"].iloc[0]
+        line = f"  {param} = {value:g}: tau = {taus} kPa"
+        line += f", phi = {phi:.2f} deg" if phi == phi else ""
+        typer.echo(line + (f"  (failed: {err})" if isinstance(err, str) else ""))
+    typer.echo(f"results in {out}: {', '.join(files)}")
