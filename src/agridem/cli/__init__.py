@@ -16,6 +16,7 @@ import typer
 from agridem._version import __version__
 from agridem.cli import bench, demo, dst, materials, rst, ucs, verify
 from agridem.cli import calibrate, campaign, sensitivity
+from agridem.cli import paper
 from agridem.errors import AgridemError, SimulationError
 
 __all__ = ["app", "main"]
@@ -51,6 +52,7 @@ app.command("dst", help=_first_line(dst.dst))(dst.dst)
 app.add_typer(campaign.campaign_app, name="campaign")
 app.command("sensitivity", help=_first_line(sensitivity.sensitivity))(sensitivity.sensitivity)
 app.command("calibrate", help=_first_line(calibrate.calibrate))(calibrate.calibrate)
+app.command("paper", help=_first_line(paper.paper))(paper.paper)
 
 
 def main(argv: list[str] | None = None) -> None:
