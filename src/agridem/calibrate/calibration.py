@@ -33,8 +33,8 @@ from agridem.calibrate.evaluate import LabEvaluator, Point
 from agridem.calibrate.search import SearchResult, find_target
 from agridem.errors import ConfigError
 
-__all__ = ["calibrate", "calibrate_all", "check_options", "CalibrationResult", "DEFAULT_BRACKET",
-           "PARAMS", "RESIDUES"]
+__all__ = ["calibrate", "calibrate_all", "check_options", "targets_for", "CalibrationResult",
+           "DEFAULT_BRACKET", "PARAMS", "RESIDUES"]
 
 #: The calibrated microparameters, in the order they are searched.
 PARAMS = ("mu", "mu_roll", "k")
@@ -133,7 +133,8 @@ class _Run:
                            max_evals=_SEARCH_EVALS)
 
 
-def _targets(material: str, tests, target_rst, target_dst) -> tuple[dict, object]:
+def targets_for(material: str, tests, target_rst, target_dst) -> tuple[dict, object]:
+    """The target angles (Table 1 / Table 2 unless given) and the residue's paper data."""
     from agridem.presets import get_paper_material
 
     pm = get_paper_material(material)
@@ -290,7 +291,7 @@ def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=N
     """
     tests = tuple(tests)
     ranges = check_options(tests, params, tolerance, seeds, bracket)
-    targets, pm = _targets(material, tests, target_rst_deg, target_dst_deg)
+    targets, pm = targets_for(material, tests, target_rst_deg, target_dst_deg)
     run = _Run(evaluate or LabEvaluator(campaign, pm.name, overrides), tolerance)
     m = pm.material
     state = {"mu": min(max(m.mu, ranges["mu"][0]), ranges["mu"][1]),

@@ -69,7 +69,7 @@ def default_layout(workers: int | None, threads: int | None) -> tuple[int, int]:
 def local_cluster(workers: int) -> tuple[LocalCluster, Client]:
     """A LocalCluster of ``workers`` processes and a client on it."""
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     client = Client(cluster)
     client.register_plugin(DieWithDriver(os.getpid()))
     return cluster, client

@@ -25,6 +25,7 @@ import importlib
 import json
 import math
 import os
+import signal
 import socket
 import sys
 import time
@@ -193,12 +194,17 @@ def run_synthetic(config: dict, out: Path) -> tuple[dict, dict]:
     """A cheap task for tests and for checking a cluster: a smooth phi(mu, mu_roll, k).
 
     ``config``: ``mu``, ``mu_roll``, ``k`` (defaults 0.3, 0, 1e4), ``seed``, ``sleep_s``
-    (wall time to spend), ``fail`` (raise a ConfigError). Every execution appends a
-    line to ``out/executions.log``, so a test can count them.
+    (wall time to spend), ``fail`` (raise a ConfigError), ``die_once`` (the worker
+    process kills itself the first time). Every execution appends a line to
+    ``out/executions.log``, so a test can count them.
     """
-    with open(Path(out) / "executions.log", "a") as fh:
+    log = Path(out) / "executions.log"
+    first = not log.exists()
+    with open(log, "a") as fh:
         fh.write(f"{os.getpid()} {time.time():.6f}\n")
     time.sleep(float(config.get("sleep_s", 0.0)))
+    if config.get("die_once") and first:
+        os.kill(os.getpid(), signal.SIGKILL)  # a worker killed mid-task (out of memory, ...)
     if config.get("fail"):
         raise ConfigError(f"synthetic task failed on purpose (x = {config.get('mu')})")
     mu = float(config.get("mu", 0.3))

@@ -55,7 +55,7 @@ def calibrate(
 ) -> None:
     """Calibrate mu (mu_roll) on the RST angle and k on the DST angle, to a tolerance."""
     from agridem.calibrate.calibration import RESIDUES, calibrate as run_calibration
-    from agridem.calibrate.calibration import check_options
+    from agridem.calibrate.calibration import check_options, targets_for
     from agridem.calibrate.campaign import Campaign
     from agridem.cli.options import check_range
     from agridem.presets import get_paper_material
@@ -69,6 +69,8 @@ def calibrate(
             check_range(option, value, 0.1, 89.9, "deg")
     check_options(test_names, names, tolerance, seed_list, None)
     materials = RESIDUES if all_residues else (get_paper_material(material).name,)
+    for name in materials:
+        targets_for(name, test_names, target_rst, target_dst)
     folder = common_options(workers, threads, scheduler, out, campaign_dir)
     with Campaign(folder, scheduler=scheduler, workers=workers, threads_per_worker=threads,
                   progress=progress, log=typer.echo) as campaign:
