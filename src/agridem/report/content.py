@@ -137,11 +137,18 @@ def _calibration_paragraphs(study: Study, test: str) -> list[str]:
         if cal is None:
             continue
         phi = cal.phi_rst_deg if test == "rst" else cal.phi_dst_deg
+        target = cal.target_rst_deg if test == "rst" else cal.target_dst_deg
         if phi is None:
+            if target is not None:
+                out.append(f"**{name}**: not run (the ring shear's target was out of reach).")
             continue
         params = ", ".join(f"{k} = {v:.4g}" for k, v in sorted(cal.params.items()))
-        extra = f"; {cal.n_runs} runs" if cal.n_runs is not None else ""
-        out.append(f"**{name}**: phi = {phi:.2f} deg with {params}{extra}.")
+        extra = f"; {cal.n_runs} evaluations in all" if cal.n_runs is not None else ""
+        state = ("target reached" if cal.reached.get(test) else
+                 "**target out of reach**" if cal.reached.get(test) is False else "")
+        out.append(f"**{name}**: phi = {phi:.2f} deg against {target:g} deg "
+                   f"({state}) with {params}{extra}.")
+        out += [f"{name}: {m}" for m in cal.messages if m.startswith(test)]
     return out
 
 

@@ -28,7 +28,7 @@ figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #ddd}
 figcaption{font-size:.88em;color:#555}
 pre{background:#f6f8fa;padding:.8em;overflow-x:auto;font-size:.85em}
 .warn{background:#fff6e0;border-left:4px solid #e0a000;padding:.3em .8em;margin:.3em 0}
-code{background:#f2f2f2;padding:0 .2em}
+code{background:#f2f2f2;padding:0 .2em}.wide{overflow-x:auto}
 """
 
 
@@ -75,9 +75,10 @@ def _table_html(t) -> str:
                    + "</tr>" for row in df.itertuples(index=False))
     if not len(df):
         body = f'<tr><td colspan="{max(len(df.columns), 1)}">(no rows in this run)</td></tr>'
-    return (f'<h3 id="{t.id}">{html.escape(t.title)}</h3>\n<table data-id="{t.id}">'
+    return (f'<h3 id="{t.id}">{html.escape(t.title)}</h3>\n<div class="wide">'
+            f'<table data-id="{t.id}">'
             f"<caption>{_inline_html(t.caption)} (CSV: tables/{t.id}.csv)</caption>"
-            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>")
 
 
 def _figure_html(f) -> str:
