@@ -62,7 +62,13 @@ from agridem.errors import SimulationError
 from agridem.io.manifest import git_info
 from agridem.lab import runner
 from agridem.lab.base import TestEntry
-from agridem.lab.direct_shear_config import DirectShearConfig, quick_config
+from agridem.lab.direct_shear_config import (
+    DirectShearConfig,
+    ball_volume,
+    box_heights,
+    quick_config,
+    shear_speed_for,
+)
 from agridem.lab.direct_shear_results import (
     BoxLoads,
     DirectShearResult,
@@ -85,6 +91,17 @@ from agridem.lab.shear_box import (
     escaped_particles,
     remove_separator,
 )
+from agridem.lab.resume import (
+    DEFAULT_EVERY_S,
+    PressureCheckpoint,
+    RunCheckpoints,
+    crack_log_state,
+    object_state,
+    recording,
+    restore_object,
+    restored_crack_log,
+    save_at,
+)
 from agridem.lab.shear_test import job_timings, window_and_servo
 from agridem.lab.specimen import SpecimenCache
 
@@ -104,10 +121,6 @@ def bed_cache(cache_dir=None) -> SpecimenCache:
     return SpecimenCache(cache_dir, prefix="dst_beds")
 
 
-def _ball_volume(cfg: DirectShearConfig) -> float:
-    return math.pi / 6.0 * cfg.diameter ** 3
-
-
 def _solve(sim: Simulation, cfg: DirectShearConfig, what: str, max_steps: int) -> None:
     if not sim.solve(cfg.equilibrium_ratio, "mean", check_every=500, max_steps=max_steps):
         raise SimulationError(f"direct shear: {what} did not reach the mean unbalanced ratio "
@@ -125,7 +138,7 @@ def _drop(sim: Simulation, cfg: DirectShearConfig, material: str, count: int, z0
           say: Log) -> None:
     """A loose cloud of ``count`` spheres from ``z0`` up, dropped until at rest."""
     r = 0.5 * cfg.diameter
-    height = count * _ball_volume(cfg) / (cfg.area * cfg.generation_packing) + cfg.diameter
+    height = count * ball_volume(cfg) / (cfg.area * cfg.generation_packing) + cfg.diameter
     region = Cylinder((0.0, 0.0), cfg.radius, z0, z0 + height)
     pos, rad = random_positions(sim.rng, region, r, count=count,
                                 existing_pos=sim.balls.pos if sim.n_balls else None,
@@ -133,18 +146,6 @@ def _drop(sim: Simulation, cfg: DirectShearConfig, material: str, count: int, z0
     sim.add_balls(pos, rad, material)
     say(f"dropping {count} {material} spheres (d = {cfg.diameter * 1e3:g} mm)")
     _solve(sim, cfg, f"the {material} deposition", 3_000_000)
-
-
-def _box_heights(cfg: DirectShearConfig) -> tuple[float, float, float]:
-    """(bottom disk, soil cloud top, upper collar top) heights for the preparation."""
-    solid_soil = cfg.n_soil * _ball_volume(cfg) / cfg.area
-    solid_res = cfg.n_residue * _ball_volume(cfg) / cfg.area
-    # A bed dropped at low friction packs at about 0.6; at 0.48 the soil surface stays
-    # below the shear plane, so the separator can be put in after the soil's fall.
-    z_bottom = -(solid_soil / 0.48 + 0.5 * cfg.diameter)
-    cloud = lambda solid: solid / cfg.generation_packing + 2.0 * cfg.diameter  # noqa: E731
-    z_top = max(z_bottom + cloud(solid_soil), cloud(solid_res)) + 2.0 * cfg.diameter
-    return z_bottom, z_bottom + cloud(solid_soil), z_top
 
 
 def bed_state(sim: Simulation, cfg: DirectShearConfig) -> dict:
@@ -155,7 +156,7 @@ def bed_state(sim: Simulation, cfg: DirectShearConfig) -> dict:
     z_bottom = float(sim.wall("bottom").center[2])
     soil_top = float((b.pos[soil, 2] + b.radius[soil]).max())
     res_top = float((b.pos[res, 2] + b.radius[res]).max())
-    vp = _ball_volume(cfg)
+    vp = ball_volume(cfg)
     h_soil = -z_bottom
     out = {"soil_height_m": h_soil, "soil_surface_m": soil_top, "residue_surface_m": res_top,
            "soil_packing": cfg.n_soil * vp / (cfg.area * h_soil)}
@@ -194,16 +195,17 @@ def prepare_beds(cfg: DirectShearConfig, cache_dir=None, log: Log | None = None,
     test damping; the residue with ``deposit_stiffness``. The top disk is placed just
     above the residue.
     """
-    cache = bed_cache(cache_dir)
-    found = cache.lookup(cfg)
-    if found is not None:
-        return found
     say = log or (lambda s: None)
+    return bed_cache(cache_dir).obtain(cfg, lambda: _make_beds(cfg, threads, say), say)
+
+
+def _make_beds(cfg: DirectShearConfig, threads: int | None, say: Log) -> tuple[Simulation, dict]:
+    """The dropped and settled beds with the separator and the top disk, and their info."""
     t0 = time.perf_counter()
     sim = Simulation(gravity=(0.0, 0.0, -9.81), seed=cfg.seed, threads=threads)
     for m in box_materials(cfg, cfg.soil_material(), cfg.residue_density):
         sim.add_material(m)
-    z_bottom, _, z_top = _box_heights(cfg)
+    z_bottom, _, z_top = box_heights(cfg)
     build_box(sim, cfg, z_bottom, z_top)
     span = cfg.radius + cfg.lip + 4 * cfg.diameter
     sim.domain = ((-span, -span, z_bottom - 0.05), (span + cfg.shear_displacement, span,
@@ -232,10 +234,9 @@ def prepare_beds(cfg: DirectShearConfig, cache_dir=None, log: Log | None = None,
             **bed_state(sim, cfg), "unbalanced_ratio": sim.unbalanced_ratio("mean"),
             "wall_s": time.perf_counter() - t0, "version": __version__, "git": git_info(),
             "reused": False}
-    path = cache.store(sim, cfg, info)
     say(f"beds ready: soil surface {info['soil_surface_m'] * 1e3:.2f} mm, residue surface "
         f"{info['residue_surface_m'] * 1e3:.2f} mm ({info['wall_s']:.0f} s)")
-    return path, info
+    return sim, info
 
 
 # ============================================================================ one pressure
@@ -381,47 +382,67 @@ def consolidate(sim: Simulation, cfg: DirectShearConfig, stress: float,
     }
 
 
-def _shear_speed(cfg: DirectShearConfig, stress: float, height: float,
-                 rho: float) -> tuple[float, float, list[str]]:
-    """(speed, planned inertial number, warnings) of the shearing stage."""
-    hb = min(cfg.shear_band_diameters * cfg.diameter, height)
-    scale = hb * math.sqrt(stress / rho) / cfg.diameter
-    speed = cfg.shear_speed if cfg.shear_speed is not None else cfg.inertial_number_target * scale
-    planned = speed / scale
-    notes = []
-    if planned > cfg.inertial_number_limit:
-        msg = (f"direct shear at {stress:g} Pa: shear speed {speed:.3g} m/s gives an inertial "
-               f"number {planned:.2g} > {cfg.inertial_number_limit:g}; not quasi-static")
-        warnings.warn(msg, RuntimeWarning, stacklevel=3)
-        notes.append(msg)
-    return speed, planned, notes
-
-
+#: What a shear checkpoint keeps: the stage's constants, then the box loads' sums.
+_SHEAR_CONSTANTS = ("speed", "planned", "notes", "hb", "rho", "t0", "step0", "z_top0",
+                    "z_bottom0", "x0", "n_before")
+_LOAD_SUMS = ("n", "f_right", "f_upper", "f_lower", "f_top", "f_bottom", "dev_max",
+              "last_sigma")
 def shear(sim: Simulation, cfg: DirectShearConfig, stress: float,
-          progress: Progress | None = None, snapshot_dir: Path | None = None) -> dict:
-    """Move the lower half along +x to ``shear_strain``; record the curve and the profile."""
+          progress: Progress | None = None, snapshot_dir: Path | None = None, *,
+          checkpoint: PressureCheckpoint | None = None, resume: dict | None = None,
+          loading: dict | None = None) -> dict:
+    """Move the lower half along +x to ``shear_strain``; record the curve and the profile.
+
+    With ``checkpoint`` the stage is saved as it starts (with ``loading``, the
+    consolidation's diagnostics) and at the top of its loop when due; ``resume``
+    (what such a checkpoint saved, ``sim`` loaded from it) continues it.
+    """
     top, bottom = sim.wall("top"), sim.wall("bottom")
-    rho = _inertial_density(sim)
-    height = float(top.center[2] - bottom.center[2])
-    speed, planned, notes = _shear_speed(cfg, stress, height, rho)
-    hb = min(cfg.shear_band_diameters * cfg.diameter, height)
-    for name in LOWER_WALLS:
-        sim.wall(name).velocity = (speed, 0.0, 0.0)
     loads = BoxLoads(sim, cfg, stress)
-    cracks = CrackLog()
-    cracks(sim)  # bonds broken before the shearing: seen, not counted below
-    n_before = len(cracks)
-    x0 = sim.balls.pos.copy()
-    t0, step0 = sim.time, sim.step
-    z_top0, z_bottom0 = float(top.center[2]), float(bottom.center[2])
+    if resume is None:
+        rho = _inertial_density(sim)
+        height = float(top.center[2] - bottom.center[2])
+        speed, planned, notes = shear_speed_for(cfg, stress, height, rho)
+        hb = min(cfg.shear_band_diameters * cfg.diameter, height)
+        for name in LOWER_WALLS:
+            sim.wall(name).velocity = (speed, 0.0, 0.0)
+        cracks = CrackLog()
+        cracks(sim)  # bonds broken before the shearing: seen, not counted below
+        n_before = len(cracks)
+        x0 = sim.balls.pos.copy()
+        t0, step0 = sim.time, sim.step
+        z_top0, z_bottom0 = float(top.center[2]), float(bottom.center[2])
+    else:
+        (speed, planned, notes, hb, rho, t0, step0, z_top0, z_bottom0, x0,
+         n_before) = (resume[k] for k in _SHEAR_CONSTANTS)
+        cracks = restored_crack_log(resume["cracks"])
+        restore_object(loads, resume["loads"])
     writer = snapshot_writer(cfg, snapshot_dir)
     records: list[dict] = []
     u_end = cfg.shear_displacement
     next_rec, next_snap = cfg.record_interval, 0.0
     i_max = 0.0
+    if resume is not None:
+        records, next_rec, next_snap, i_max = (resume[k] for k in ("records", "next_rec",
+                                                                   "next_snap", "i_max"))
+        if writer is not None:
+            writer._series = resume["series"]
+
+    def progress_now() -> dict:
+        return {"loading": loading, **{k: values[k] for k in _SHEAR_CONSTANTS},
+                "records": records, "next_rec": next_rec, "next_snap": next_snap,
+                "i_max": i_max, "loads": object_state(loads, _LOAD_SUMS),
+                "cracks": crack_log_state(cracks),
+                "series": writer._series if writer is not None else None}
+
+    values = dict(speed=speed, planned=planned, notes=notes, hb=hb, rho=rho, t0=t0, step0=step0,
+                  z_top0=z_top0, z_bottom0=z_bottom0, x0=x0, n_before=n_before)
+    start = resume is None
     with sim.attached(Sampler(loads, every=cfg.sample_every, name="dst-shear"),
                       Sampler(cracks, every=10 * cfg.sample_every, name="dst-cracks")):
         while True:
+            save_at(checkpoint, sim, "shear", progress_now, force=start)
+            start = False
             u = speed * (sim.time - t0)
             if writer is not None and u >= next_snap - 1e-12:
                 write_snapshot(writer, sim, x0)
@@ -482,30 +503,46 @@ def _check_physics(records: list[dict], stress: float) -> None:
 
 def run_pressure(cfg: DirectShearConfig, stress: float, beds: Path,
                  progress: Progress | None = None, snapshot_dir: Path | None = None,
-                 threads: int | None = None) -> dict:
-    """Load the beds, assign the microparameters, consolidate and shear at ``stress``."""
+                 threads: int | None = None,
+                 checkpoint: dict | PressureCheckpoint | None = None) -> dict:
+    """Load the beds, assign the microparameters, consolidate and shear at ``stress``.
+
+    With ``checkpoint`` (:class:`agridem.lab.resume.PressureCheckpoint` or its spec)
+    the shearing is saved as it goes and a saved one is continued, bitwise (a run
+    killed during the consolidation starts it again).
+    """
     t0, c0 = time.perf_counter(), time.process_time()
     runner.set_threads(threads)
-    sim = Simulation.load_checkpoint(beds)
-    assign_microparameters(sim, cfg)
-    info = consolidate(sim, cfg, stress, progress)
-    t1 = time.perf_counter()
-    out = shear(sim, cfg, stress, progress, snapshot_dir)
-    t2 = time.perf_counter()
+    ck = PressureCheckpoint.from_spec(checkpoint)
+    with recording(ck):
+        found = ck.load() if ck is not None else None
+        if found is None:
+            sim = Simulation.load_checkpoint(beds)
+            assign_microparameters(sim, cfg)
+            info, saved = consolidate(sim, cfg, stress, progress), None
+        else:
+            sim, _, saved = found
+        resumed_at = None if found is None else sim.step
+            info = saved["loading"]
+        t1 = time.perf_counter()
+        out = shear(sim, cfg, stress, progress, snapshot_dir, checkpoint=ck, resume=saved,
+                    loading=info)
+        t2 = time.perf_counter()
     rec = out["records"]
     _check_physics(rec, stress)
     crit, dev = window_and_servo(rec, stress, cfg.critical_window,
                                  0.1 * cfg.shear_displacement)
     return {"normal_stress_target_pa": stress, "records": rec, "critical": crit.as_dict(),
-            "servo_max_deviation": dev, **job_timings(sim, t0, t1, t2, c0), **info,
+            "servo_max_deviation": dev, "resumed_at_step": resumed_at,
+            **job_timings(sim, t0, t1, t2, c0), **info,
             **{k: v for k, v in out.items() if k != "records"}}
 
 
 def _pressure_task(report, config: dict, stress: float, beds: str, snapshot_dir: str | None,
-                   threads: int | None) -> dict:
+                   threads: int | None, checkpoint: dict | None = None) -> dict:
     """One pressure as a runner job (module level: the spawned workers import it)."""
     return run_pressure(DirectShearConfig.from_dict(config), stress, Path(beds), report,
-                        Path(snapshot_dir) if snapshot_dir else None, threads)
+                        Path(snapshot_dir) if snapshot_dir else None, threads, checkpoint)
 
 
 # ============================================================================ whole test
@@ -520,13 +557,19 @@ def _make_config(config: DirectShearConfig | None, overrides: dict) -> DirectShe
 def run_direct_shear(config: DirectShearConfig | None = None, *, out=None,
                      workers: int | None = None, cache_dir=None, progress: bool = True,
                      log: Log | None = None, vtk: bool = False,
+                     checkpoint_every_s: float | None = DEFAULT_EVERY_S,
+                     checkpoint_every_steps: int | None = None,
                      **overrides) -> DirectShearResult:
     """Run the virtual direct shear test at every normal stress and fit the envelope.
 
     ``config`` (or keyword ``overrides`` of :class:`DirectShearConfig`; ``quick=True``
     starts from :func:`quick_config`). The beds are prepared once (or reused from
     ``cache_dir``); the pressures run in ``workers`` processes (default one per
-    pressure, at most one per core). With ``out`` every output file is written there.
+    pressure, at most one per core). With ``out`` every output file is written there,
+    and each pressure's shearing is checkpointed every ``checkpoint_every_s`` seconds of
+    wall time (or ``checkpoint_every_steps`` steps; both None: never): the same call
+    again continues a killed run bitwise and reuses the pressures it finished
+    (:mod:`agridem.lab.resume`).
     """
     t_start = time.perf_counter()
     cfg = _make_config(config, dict(overrides)).resolved()
@@ -538,14 +581,20 @@ def run_direct_shear(config: DirectShearConfig | None = None, *, out=None,
     out_path = runner.prepare_out(out)
     if vtk and out_path is not None and cfg.snapshots == 0:
         cfg = dataclasses.replace(cfg, snapshots=10)
-    beds, bed_info = prepare_beds(cfg, cache_dir, log=say, threads=threads)
+    resume = RunCheckpoints.open(out_path, cfg, checkpoint_every_s, checkpoint_every_steps)
+    beds, bed_info = prepare_beds(cfg, cache_dir, log=say,
+                                  threads=runner.preparation_threads(cfg.n_particles, cfg.threads))
     say(("reusing" if bed_info.get("reused") else "prepared") + f" beds {beds}")
     results = runner.run_pressures(_pressure_task, cfg, {"beds": str(beds)}, workers=workers,
                                    threads=threads, out_path=out_path, progress=progress,
-                                   log=log, label="direct shear", measure="critical")
-    return runner.finish_run(results, lambda: assemble_result(
+                                   log=log, label="direct shear", measure="critical",
+                                   resume=resume)
+    result = runner.finish_run(results, lambda: assemble_result(
         cfg, results, bed_info, time.perf_counter() - t_start, workers, threads, out_path),
         write_outputs, out_path)
+    if resume is not None:
+        resume.finish()
+    return result
 
 
 #: The direct shear test through the lab-test protocol (:func:`agridem.lab.lab_test`).

@@ -3,12 +3,14 @@
 Every parameter of the virtual direct shear test (paper 3.2, 4.2) is a field of
 :class:`DirectShearConfig` (SI units; the defaults are the paper's set-up),
 validated once when the config is made; :func:`quick_config` gives the reduced
-case of ``agridem dst --quick``.
+case of ``agridem dst --quick``; :func:`shear_speed_for`, :func:`box_heights` and
+:func:`ball_volume` are the shearing speed and the preparation's geometry.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +18,8 @@ from agridem.errors import ConfigError
 from agridem.lab.base import InvalidField, LabConfig, finite, whole
 from agridem.lab.shear_test import paper_residue, residue_microparameters
 
-__all__ = ["DirectShearConfig", "QUICK", "quick_config", "SPECIMEN_PROCEDURE"]
+__all__ = ["DirectShearConfig", "QUICK", "quick_config", "SPECIMEN_PROCEDURE", "ball_volume",
+           "box_heights", "shear_speed_for"]
 
 #: Bumped whenever the bed preparation changes, so that cached beds are not reused.
 SPECIMEN_PROCEDURE = 2
@@ -282,3 +285,37 @@ QUICK: dict[str, Any] = dict(
     segments_per_half=48,
     settle_window=1000,
 )
+
+
+# ============================================================================ helpers
+def shear_speed_for(cfg: DirectShearConfig, stress: float, height: float,
+                    rho: float) -> tuple[float, float, list[str]]:
+    """(speed, planned inertial number, warnings) of the shearing stage."""
+    hb = min(cfg.shear_band_diameters * cfg.diameter, height)
+    scale = hb * math.sqrt(stress / rho) / cfg.diameter
+    speed = cfg.shear_speed if cfg.shear_speed is not None else cfg.inertial_number_target * scale
+    planned = speed / scale
+    notes = []
+    if planned > cfg.inertial_number_limit:
+        msg = (f"direct shear at {stress:g} Pa: shear speed {speed:.3g} m/s gives an inertial "
+               f"number {planned:.2g} > {cfg.inertial_number_limit:g}; not quasi-static")
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+        notes.append(msg)
+    return speed, planned, notes
+
+
+def ball_volume(cfg: DirectShearConfig) -> float:
+    """One particle's volume."""
+    return math.pi / 6.0 * cfg.diameter ** 3
+
+
+def box_heights(cfg: DirectShearConfig) -> tuple[float, float, float]:
+    """(bottom disk, soil cloud top, upper collar top) heights for the preparation."""
+    solid_soil = cfg.n_soil * ball_volume(cfg) / cfg.area
+    solid_res = cfg.n_residue * ball_volume(cfg) / cfg.area
+    # A bed dropped at low friction packs at about 0.6; at 0.48 the soil surface stays
+    # below the shear plane, so the separator can be put in after the soil's fall.
+    z_bottom = -(solid_soil / 0.48 + 0.5 * cfg.diameter)
+    cloud = lambda solid: solid / cfg.generation_packing + 2.0 * cfg.diameter  # noqa: E731
+    z_top = max(z_bottom + cloud(solid_soil), cloud(solid_res)) + 2.0 * cfg.diameter
+    return z_bottom, z_bottom + cloud(solid_soil), z_top

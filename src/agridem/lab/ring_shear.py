@@ -68,6 +68,7 @@ from agridem.lab.ring_shear_config import (
     inertial_number,
     quick_config,
     shear_rate_for,
+    specimen_packing,
 )
 from agridem.lab.ring_shear_results import (
     PlatenLoads,
@@ -77,6 +78,15 @@ from agridem.lab.ring_shear_results import (
     assemble_result,
     specimen_commit,
     write_outputs,
+)
+from agridem.lab.resume import (
+    DEFAULT_EVERY_S,
+    PressureCheckpoint,
+    RunCheckpoints,
+    object_state,
+    recording,
+    restore_object,
+    save_at,
 )
 from agridem.lab.shear_test import job_timings, window_and_servo
 from agridem.lab.specimen import SpecimenCache
@@ -107,47 +117,6 @@ add_top_platen = add_ring_top_platen
 
 
 # ============================================================================ specimen
-def _surface_height(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig) -> float:
-    """Mean height of the specimen's free surface.
-
-    The annulus is divided into cells about two diameters wide (angular x radial);
-    in each cell the top of the highest particle is taken, and the surface is the
-    mean over the cells.
-    """
-    r = np.hypot(pos[:, 0], pos[:, 1])
-    th = np.arctan2(pos[:, 1], pos[:, 0])
-    width = cfg.r_outer - cfg.r_inner
-    nr = max(1, int(width / (2 * cfg.diameter)))
-    nt = max(4, int(2 * math.pi * cfg.r_mean / (2 * cfg.diameter)))
-    ir = np.clip(((r - cfg.r_inner) / width * nr).astype(int), 0, nr - 1)
-    it = np.clip(((th + math.pi) / (2 * math.pi) * nt).astype(int), 0, nt - 1)
-    cell = ir * nt + it
-    top = np.full(nr * nt, np.nan)
-    np.fmax.at(top, cell, pos[:, 2] + rad)
-    return float(np.nanmean(top))
-
-
-def specimen_packing(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig,
-                     z_bottom: float = 0.0) -> dict:
-    """Packing of the deposited specimen and the particle density that gives the bulk density.
-
-    ``H`` = mean free-surface height (:func:`_surface_height`) above the bottom
-    platen's base plane; specimen volume ``V = A H - V_ridges`` with
-    ``V_ridges = A h_ridge f`` (``f`` = ridge fill, 1/4 for the default
-    triangular ridges); packing fraction ``phi_p = V_solid / V``; and the
-    particle density ``rho_p = rho_bulk / phi_p``, so that the deposited specimen
-    weighs ``rho_bulk V`` -- the dry bulk density measured "upon placement of the
-    material on the specimen container" (paper 3.1).
-    """
-    h = _surface_height(pos, rad, cfg) - z_bottom
-    v_ridges = cfg.area * cfg.ridge_height * cfg.ridge_fill if cfg.n_ridges else 0.0
-    volume = cfg.area * h - v_ridges
-    solid = float((4.0 / 3.0 * math.pi * rad ** 3).sum())
-    phi = solid / volume
-    return {"surface_height_m": h, "specimen_volume_m3": volume, "solid_volume_m3": solid,
-            "packing_fraction": phi, "particle_density": cfg.bulk_density / phi}
-
-
 def _solve(sim: Simulation, ratio: float, check_every: int, max_steps: int, say: Log,
            label: str, log_every: int = 20_000) -> bool:
     """``sim.solve`` (mean ratio) with a progress line every ``log_every`` steps."""
@@ -231,13 +200,16 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Log | None = Non
 
     Returns ``(checkpoint path, info)``; ``info`` (also stored next to the
     checkpoint as JSON) holds the packing, the particle density and the timing.
+    Several processes asking at once: one prepares it, the others wait and read it
+    (:meth:`SpecimenCache.obtain`).
     """
     cfg = cfg if cfg.k is not None else cfg.resolved()
-    cache = specimen_cache(cache_dir)
-    found = cache.lookup(cfg)
-    if found is not None:
-        return found
     say = log or (lambda s: None)
+    return specimen_cache(cache_dir).obtain(cfg, lambda: _make_specimen(cfg, threads, say), say)
+
+
+def _make_specimen(cfg: RingShearConfig, threads: int | None, say: Log) -> tuple[Simulation, dict]:
+    """The deposited, settled specimen with its top platen, and its info."""
     t0 = time.perf_counter()
     sim, rho0 = _deposit(cfg, threads, say)
     steps_deposit = sim.step
@@ -268,10 +240,9 @@ def prepare_specimen(cfg: RingShearConfig, cache_dir=None, log: Log | None = Non
         "git": git_info(),
         "reused": False,
     }
-    path = cache.store(sim, cfg, info)
     say(f"specimen ready: packing {packing['packing_fraction']:.3f}, particle density "
         f"{density:.1f} kg/m^3 ({time.perf_counter() - t0:.0f} s)")
-    return path, info
+    return sim, info
 
 
 # ============================================================================ one pressure
@@ -294,7 +265,8 @@ def assign_microparameters(sim: Simulation, cfg: RingShearConfig) -> None:
 
 
 def compress(sim: Simulation, cfg: RingShearConfig, stress: float,
-             progress: Callable[[str, float], None] | None = None) -> dict:
+             progress: Callable[[str, float], None] | None = None, *,
+             checkpoint: PressureCheckpoint | None = None, resume: dict | None = None) -> dict:
     """Servo the top platen to ``stress`` and hold it until the platen no longer moves.
 
     Criterion (checked every ``settle_window`` steps): the platen moved less than
@@ -303,19 +275,26 @@ def compress(sim: Simulation, cfg: RingShearConfig, stress: float,
     unbalanced-force ratio is below ``equilibrium_ratio``.
     The servo's speed limit follows physics.md 6:
     ``v_max = I_target (H/d) sqrt(p/rho')`` so that compression, too, is quasi-static.
+    With ``checkpoint`` the stage is saved at the top of its loop when due; ``resume``
+    (what such a checkpoint saved, ``sim`` loaded from it) continues it.
     """
     walls = ring_walls(sim)
-    rho = _inertial_density(sim)
-    h = ring_specimen_height(cfg, walls)
-    vmax = cfg.inertial_number_target * (h / cfg.diameter) * math.sqrt(stress / rho)
-    servo = sim.servo(walls["top"], stress, cfg.area, (0.0, 0.0, -1.0), gain=cfg.servo_gain,
-                      max_speed=vmax)
+    if resume is None:
+        rho = _inertial_density(sim)
+        h = ring_specimen_height(cfg, walls)
+        vmax = cfg.inertial_number_target * (h / cfg.diameter) * math.sqrt(stress / rho)
+        servo = sim.servo(walls["top"], stress, cfg.area, (0.0, 0.0, -1.0),
+                          gain=cfg.servo_gain, max_speed=vmax)
+        step0, z_prev = sim.step, float(walls["top"].center[2])
+    else:
+        vmax, step0, z_prev = resume["vmax"], resume["step0"], resume["z_prev"]
+        servo = sim.servos[walls["top"].name]
     loads = PlatenLoads(cfg, walls, np.array([0.0, 0.0, -1.0]))
-    step0 = sim.step
-    z_prev = float(walls["top"].center[2])
     settled = False
     with sim.attached(Sampler(loads, every=cfg.sample_every, name="rst-compress")):
         while sim.step - step0 < cfg.max_compress_steps:
+            save_at(checkpoint, sim, "compress",
+                    lambda: {"vmax": vmax, "step0": step0, "z_prev": z_prev})
             loads.reset()
             sim.run(cfg.settle_window)
             z = float(walls["top"].center[2])
@@ -382,33 +361,75 @@ def _record_row(sim: Simulation, cfg: RingShearConfig, walls: dict, loads: Plate
     return row
 
 
+#: What a shear checkpoint keeps besides the running values: the stage's constants,
+#: the platen loads' sums and the rotation tracker's arrays.
+_SHEAR_CONSTANTS = ("rho", "omega", "i_planned", "notes", "origin")
+_LOAD_SUMS = ("n", "tau", "tau_bottom", "sigma", "sigma_bottom", "dev_max", "dev_sq", "dev_n")
+_TRACKED = ("theta_prev", "dtheta", "start", "next_renumber", "next_snap")
+
+
+def _tracker_state(tracker: RotationTracker) -> dict:
+    state = object_state(tracker, _TRACKED)
+    if tracker.writer is not None:  # the snapshots' collections so far
+        state["series"] = tracker.writer._series
+    return state
+
+
+def _restore_tracker(tracker: RotationTracker, state: dict) -> None:
+    series = state.pop("series", None)
+    restore_object(tracker, state)
+    if tracker.writer is not None and series is not None:
+        tracker.writer._series = series
+
+
 def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
           progress: Callable[[str, float], None] | None = None,
-          snapshot_dir: Path | None = None) -> dict:
+          snapshot_dir: Path | None = None, *, checkpoint: PressureCheckpoint | None = None,
+          resume: dict | None = None, loading: dict | None = None) -> dict:
     """Rotate the bottom platen and cylinders; record the stress-displacement curve.
 
     Returns a dict with ``records`` (list of row dicts), the angular velocity,
     the maximum inertial number, and the angular-displacement profile of the
     particles over the residual window (``profile``) with the layer slips.
+    With ``checkpoint`` the stage is saved as it starts (with ``loading``, the
+    compression's diagnostics) and then at the top of its loop when due; ``resume``
+    (what such a checkpoint saved, ``sim`` loaded from it) continues it.
     """
     walls = ring_walls(sim)
-    rho = _inertial_density(sim)
-    omega, i_planned, notes = _angular_velocity(cfg, stress, ring_specimen_height(cfg, walls),
-                                                rho)
     # Clockwise seen from above (paper 4.1.4): spin along -z.
     shear_dir = np.array([0.0, 0.0, -1.0])
-    for name in ("bottom", "inner", "outer"):
-        walls[name].spin = omega * shear_dir
-    walls["top"].spin = (0.0, 0.0, 0.0)
+    if resume is None:
+        rho = _inertial_density(sim)
+        omega, i_planned, notes = _angular_velocity(cfg, stress,
+                                                    ring_specimen_height(cfg, walls), rho)
+        for name in ("bottom", "inner", "outer"):
+            walls[name].spin = omega * shear_dir
+        walls["top"].spin = (0.0, 0.0, 0.0)
+        origin = (float(walls["bottom"].center[2]), sim.time, sim.step)
+    else:
+        rho, omega, i_planned, notes, origin = (resume[k] for k in _SHEAR_CONSTANTS)
     loads = PlatenLoads(cfg, walls, shear_dir, stress)
-    origin = (float(walls["bottom"].center[2]), sim.time, sim.step)
     tracker = RotationTracker(sim, cfg, walls, snapshot_dir)
     records: list[dict] = []
     next_rec = cfg.record_interval
     i_max = 0.0
     loads.reset()
+    if resume is not None:
+        records, next_rec, i_max = resume["records"], resume["next_rec"], resume["i_max"]
+        restore_object(loads, resume["loads"])
+        _restore_tracker(tracker, resume["tracker"])
+
+    def progress_now() -> dict:
+        return {"loading": loading, "rho": rho, "omega": omega, "i_planned": i_planned,
+                "notes": notes, "origin": origin, "records": records, "next_rec": next_rec,
+                "i_max": i_max, "loads": object_state(loads, _LOAD_SUMS),
+                "tracker": _tracker_state(tracker)}
+
+    start = resume is None
     with sim.attached(Sampler(loads, every=cfg.sample_every, name="rst-shear")):
         while True:
+            save_at(checkpoint, sim, "shear", progress_now, force=start)
+            start = False
             disp = omega * (sim.time - origin[1]) * cfg.r_mean
             tracker.snapshot_if_due(sim, disp)
             if disp >= next_rec - 1e-9 * cfg.record_interval or disp >= cfg.shear_displacement:
@@ -449,22 +470,37 @@ def _check_physics(records: list[dict], stress: float) -> None:
 
 def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
                  progress: Callable[[str, float], None] | None = None,
-                 snapshot_dir: Path | None = None, threads: int | None = None) -> dict:
+                 snapshot_dir: Path | None = None, threads: int | None = None,
+                 checkpoint: dict | PressureCheckpoint | None = None) -> dict:
     """Load the prepared specimen, assign the microparameters, compress and shear at ``stress``.
 
     Returns a plain dict (picklable; the process pool sends it back) with the
-    curve records, the residual strength and the run's diagnostics.
+    curve records, the residual strength and the run's diagnostics. With
+    ``checkpoint`` (:class:`agridem.lab.resume.PressureCheckpoint` or its spec) the
+    stages are saved as they go and a saved one is continued, bitwise.
     """
     cfg = cfg if cfg.k is not None else cfg.resolved()
     t0 = time.perf_counter()
     c0 = time.process_time()
     runner.set_threads(threads)
-    sim = Simulation.load_checkpoint(specimen)
-    assign_microparameters(sim, cfg)
-    info = compress(sim, cfg, stress, progress)
-    t1 = time.perf_counter()
-    out = shear(sim, cfg, stress, progress, snapshot_dir)
-    t2 = time.perf_counter()
+    ck = PressureCheckpoint.from_spec(checkpoint)
+    with recording(ck):
+        found = ck.load() if ck is not None else None
+        if found is None:
+            sim = Simulation.load_checkpoint(specimen)
+            assign_microparameters(sim, cfg)
+            stage, saved = "compress", None
+        else:
+            sim, stage, saved = found
+        resumed_at = None if found is None else sim.step
+        if stage == "compress":
+            info, saved = compress(sim, cfg, stress, progress, checkpoint=ck, resume=saved), None
+        else:
+            info = saved["loading"]
+        t1 = time.perf_counter()
+        out = shear(sim, cfg, stress, progress, snapshot_dir, checkpoint=ck, resume=saved,
+                    loading=info)
+        t2 = time.perf_counter()
     rec = out["records"]
     _check_physics(rec, stress)
     lo, hi = cfg.residual_window
@@ -475,6 +511,7 @@ def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
         "records": rec,
         "residual": res.as_dict(),
         "servo_max_deviation": dev,
+        "resumed_at_step": resumed_at,
         **job_timings(sim, t0, t1, t2, c0),
         "particle_density": float(sim.materials[sim.material_index(RESIDUE)].density),
         **info,
@@ -483,10 +520,11 @@ def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
 
 
 def _pressure_task(report, config: dict, stress: float, specimen: str,
-                   snapshot_dir: str | None, threads: int | None) -> dict:
+                   snapshot_dir: str | None, threads: int | None,
+                   checkpoint: dict | None = None) -> dict:
     """One pressure as a runner job (module level: the spawned workers import it)."""
     return run_pressure(RingShearConfig.from_dict(config), stress, Path(specimen), report,
-                        Path(snapshot_dir) if snapshot_dir else None, threads)
+                        Path(snapshot_dir) if snapshot_dir else None, threads, checkpoint)
 
 
 # ============================================================================ whole test
@@ -500,7 +538,8 @@ def _make_config(config: RingShearConfig | None, overrides: dict) -> RingShearCo
 
 def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: int | None = None,
                    cache_dir=None, progress: bool = True, log: Log | None = None,
-                   vtk: bool = False, **overrides) -> RingShearResult:
+                   vtk: bool = False, checkpoint_every_s: float | None = DEFAULT_EVERY_S,
+                   checkpoint_every_steps: int | None = None, **overrides) -> RingShearResult:
     """Run the virtual ring shear test at every normal stress and fit the envelope.
 
     ``config`` (or keyword ``overrides`` of :class:`RingShearConfig`; ``quick=True``
@@ -508,7 +547,10 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
     from ``cache_dir``); the pressures run concurrently in ``workers`` processes
     (default: one per pressure, at most one per core; see :mod:`agridem.lab.runner`
     for the cores and for a script without the ``__main__`` guard). With ``out``
-    every output file is written there (see :func:`write_outputs`).
+    every output file is written there (see :func:`write_outputs`), and each pressure
+    is checkpointed every ``checkpoint_every_s`` seconds of wall time (or
+    ``checkpoint_every_steps`` steps; both None: never): the same call again continues
+    a killed run bitwise and reuses the pressures it finished (:mod:`agridem.lab.resume`).
     """
     t_start = time.perf_counter()
     cfg = _make_config(config, overrides).resolved()
@@ -520,16 +562,22 @@ def run_ring_shear(config: RingShearConfig | None = None, *, out=None, workers: 
     out_path = runner.prepare_out(out)
     if vtk and out_path is not None and cfg.snapshots == 0:
         cfg = dataclasses.replace(cfg, snapshots=20)
-    spec_path, spec_info = prepare_specimen(cfg, cache_dir, log=say, threads=threads)
+    resume = RunCheckpoints.open(out_path, cfg, checkpoint_every_s, checkpoint_every_steps)
+    spec_path, spec_info = prepare_specimen(
+        cfg, cache_dir, log=say, threads=runner.preparation_threads(cfg.n_particles, cfg.threads))
     made_by = specimen_commit(spec_info)
     say(("reusing" if spec_info.get("reused") else "prepared") + f" specimen {spec_path}"
         + (f" (prepared by commit {made_by[:10]})" if made_by else ""))
     results = runner.run_pressures(_pressure_task, cfg, {"specimen": str(spec_path)},
                                    workers=workers, threads=threads, out_path=out_path,
-                                   progress=progress, log=log, label="ring shear", measure="residual")
-    return runner.finish_run(results, lambda: assemble_result(
+                                   progress=progress, log=log, label="ring shear", measure="residual",
+                                   resume=resume)
+    result = runner.finish_run(results, lambda: assemble_result(
         cfg, results, spec_info, time.perf_counter() - t_start, workers, threads, out_path),
         write_outputs, out_path)
+    if resume is not None:
+        resume.finish()
+    return result
 
 
 #: The ring shear test through the lab-test protocol (:func:`agridem.lab.lab_test`).

@@ -4,7 +4,8 @@ Every parameter of the virtual ring shear test (paper 3.1, 4.1) is a field of
 :class:`RingShearConfig` (SI units; the defaults are the paper's set-up), validated
 once when the config is made; :func:`quick_config` gives the reduced case of
 ``agridem rst --quick``. :func:`shear_rate_for` and :func:`inertial_number` tie the
-shear rate to the inertial number (physics.md 4.5).
+shear rate to the inertial number (physics.md 4.5); :func:`specimen_packing` gives a
+deposited specimen's packing and the particle density of the bulk density.
 """
 from __future__ import annotations
 
@@ -13,12 +14,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from agridem.errors import ConfigError
 from agridem.lab.base import LabConfig, finite, whole
 from agridem.lab.shear_test import paper_residue, residue_microparameters
 
 __all__ = ["RingShearConfig", "QUICK", "quick_config", "inertial_number", "shear_rate_for",
-           "SPECIMEN_PROCEDURE"]
+           "SPECIMEN_PROCEDURE", "specimen_packing"]
 
 #: Bumped whenever the specimen-preparation procedure changes, so that cached
 #: specimens from an older procedure are not reused.
@@ -305,3 +308,44 @@ def shear_rate_for(cfg: RingShearConfig, stress: float, height: float, density: 
     hb = min(cfg.shear_band_diameters * cfg.diameter, height)
     return (cfg.inertial_number_target * math.sqrt(stress / density) * hb
             / (cfg.diameter * cfg.r_mean))
+
+
+def _surface_height(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig) -> float:
+    """Mean height of the specimen's free surface.
+
+    The annulus is divided into cells about two diameters wide (angular x radial);
+    in each cell the top of the highest particle is taken, and the surface is the
+    mean over the cells.
+    """
+    r = np.hypot(pos[:, 0], pos[:, 1])
+    th = np.arctan2(pos[:, 1], pos[:, 0])
+    width = cfg.r_outer - cfg.r_inner
+    nr = max(1, int(width / (2 * cfg.diameter)))
+    nt = max(4, int(2 * math.pi * cfg.r_mean / (2 * cfg.diameter)))
+    ir = np.clip(((r - cfg.r_inner) / width * nr).astype(int), 0, nr - 1)
+    it = np.clip(((th + math.pi) / (2 * math.pi) * nt).astype(int), 0, nt - 1)
+    cell = ir * nt + it
+    top = np.full(nr * nt, np.nan)
+    np.fmax.at(top, cell, pos[:, 2] + rad)
+    return float(np.nanmean(top))
+
+
+def specimen_packing(pos: np.ndarray, rad: np.ndarray, cfg: RingShearConfig,
+                     z_bottom: float = 0.0) -> dict:
+    """Packing of the deposited specimen and the particle density that gives the bulk density.
+
+    ``H`` = mean free-surface height (:func:`_surface_height`) above the bottom
+    platen's base plane; specimen volume ``V = A H - V_ridges`` with
+    ``V_ridges = A h_ridge f`` (``f`` = ridge fill, 1/4 for the default
+    triangular ridges); packing fraction ``phi_p = V_solid / V``; and the
+    particle density ``rho_p = rho_bulk / phi_p``, so that the deposited specimen
+    weighs ``rho_bulk V`` -- the dry bulk density measured "upon placement of the
+    material on the specimen container" (paper 3.1).
+    """
+    h = _surface_height(pos, rad, cfg) - z_bottom
+    v_ridges = cfg.area * cfg.ridge_height * cfg.ridge_fill if cfg.n_ridges else 0.0
+    volume = cfg.area * h - v_ridges
+    solid = float((4.0 / 3.0 * math.pi * rad ** 3).sum())
+    phi = solid / volume
+    return {"surface_height_m": h, "specimen_volume_m3": volume, "solid_volume_m3": solid,
+            "packing_fraction": phi, "particle_density": cfg.bulk_density / phi}

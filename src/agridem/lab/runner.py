@@ -41,7 +41,7 @@ from agridem.lab.base import jsonable
 __all__ = ["Job", "Progress", "run_stresses", "share_cores", "cores_per_worker",
            "default_workers", "default_threads", "spawn_guard", "unguarded_main_call",
            "prepare_out", "write_json", "write_columns_csv", "kpa_label", "check_workers",
-           "run_pressures", "finish_run",
+           "run_pressures", "finish_run", "machine_cores", "preparation_threads",
            "THREADED_FROM_PARTICLES"]
 
 Log = Callable[[str], None]
@@ -53,8 +53,34 @@ THREADED_FROM_PARTICLES = 2000
 
 
 # ============================================================================ cores
+def machine_cores() -> int:
+    """The cores this process may run on: its CPU affinity (a batch system's or a
+    container's share), else every core of the machine."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def cores_per_worker(workers: int) -> int:
-    return max(1, (os.cpu_count() or 1) // max(workers, 1))
+    return max(1, machine_cores() // max(workers, 1))
+
+
+def preparation_threads(n_particles: int, threads: int | None = None) -> int:
+    """numba threads for preparing a specimen: ``threads``, else every core this process
+    has (up to the threads numba was started with), one for small specimens.
+
+    The specimen is prepared before the pressures' workers start (or by the one
+    worker that needs it), so none of the cores is taken by another job; the engine is
+    bitwise thread-independent, so this changes the wall time only.
+    """
+    if threads is not None:
+        return threads
+    if n_particles < THREADED_FROM_PARTICLES:
+        return 1
+    import numba
+
+    return max(1, min(machine_cores(), numba.config.NUMBA_NUM_THREADS))
 
 
 def default_threads(n_particles: int, workers: int) -> int:
@@ -66,7 +92,7 @@ def default_threads(n_particles: int, workers: int) -> int:
 
 def default_workers(n: int) -> int:
     """One process per job, at most one per core."""
-    return max(1, min(n, os.cpu_count() or 1))
+    return max(1, min(n, machine_cores()))
 
 
 def share_cores(running, workers: int) -> None:
@@ -317,7 +343,8 @@ def check_workers(workers: int | None, n: int) -> int:
 
 
 def run_pressures(task, cfg, shared: dict, *, workers: int, threads: int, out_path: Path | None,
-                  progress: bool, log: Log | None, label: str, measure: str) -> list[dict]:
+                  progress: bool, log: Log | None, label: str, measure: str,
+                  resume=None) -> list[dict]:
     """One job per normal stress of ``cfg.pressures``; their results, in that order.
 
     Each job is called with ``config``, ``stress``, ``snapshot_dir`` (under
@@ -325,15 +352,20 @@ def run_pressures(task, cfg, shared: dict, *, workers: int, threads: int, out_pa
     arguments (the specimen). As a job ends its line is logged (``measure`` names the
     result's stress dict: ``residual`` or ``critical``) and, with ``out_path``, its
     result is kept as ``partial_<p>kPa.json`` so that a long run that dies keeps it.
+    With ``resume`` (:class:`agridem.lab.resume.RunCheckpoints`) a pressure finished by
+    an earlier run is taken from it, and each job gets its ``checkpoint``.
     """
     say = log or (lambda s: None)
     results: list[dict | None] = [None] * len(cfg.pressures)
 
-    def finished(i: int, r: dict) -> None:
+    def finished(i: int, r: dict, reused: bool = False) -> None:
         results[i] = r
-        say(f"sigma = {cfg.pressures[i] / 1e3:g} kPa done: {measure} tau = "
-            f"{r[measure]['shear_stress_pa'] / 1e3:.3f} kPa, I_max = "
-            f"{r['inertial_number_max']:.2g}, {r['wall_s']:.0f} s")
+        say(f"sigma = {cfg.pressures[i] / 1e3:g} kPa " + ("reused" if reused else "done")
+            + f": {measure} tau = {r[measure]['shear_stress_pa'] / 1e3:.3f} kPa, I_max = "
+            f"{r['inertial_number_max']:.2g}, {r['wall_s']:.0f} s"
+            + (f" (resumed at step {r['resumed_at_step']})" if r.get("resumed_at_step") else ""))
+        if resume is not None and not reused:
+            resume.keep_result(cfg.pressures[i], r)
         if out_path is not None:
             write_json(out_path / f"partial_{kpa_label(cfg.pressures[i])}kPa.json",
                        {k: v for k, v in r.items() if k != "records"}, indent=1)
@@ -343,12 +375,20 @@ def run_pressures(task, cfg, shared: dict, *, workers: int, threads: int, out_pa
             return None
         return str(out_path / "vtk" / f"sigma_{kpa_label(cfg.pressures[i])}kPa")
 
+    def extra(p: float) -> dict:
+        return {} if resume is None else {"checkpoint": resume.pressure(p)}
+
+    done = {i: resume.result(p) for i, p in enumerate(cfg.pressures)} if resume else {}
     jobs = [Job(i, p, {"config": cfg.to_dict(), "stress": p, **shared,
-                       "snapshot_dir": snap_dir(i), "threads": threads})
-            for i, p in enumerate(cfg.pressures)]
+                       "snapshot_dir": snap_dir(i), "threads": threads, **extra(p)})
+            for i, p in enumerate(cfg.pressures) if done.get(i) is None]
     bar = Progress([f"sigma = {p / 1e3:g} kPa" for p in cfg.pressures],
                    cfg.shear_displacement, enabled=progress, log=None if progress else log)
     share = cfg.threads is None and cfg.n_particles >= THREADED_FROM_PARTICLES
+    for i, r in done.items():
+        if r is not None:
+            finished(i, r, reused=True)
+            bar.update(i, "shear", cfg.shear_displacement)
     try:
         run_stresses(task, jobs, workers=workers, bar=bar, label=label, finished=finished,
                      share=share)

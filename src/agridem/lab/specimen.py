@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -152,9 +153,14 @@ def default_cache_dir(cache_dir=None) -> Path:
 class SpecimenCache:
     """Prepared specimens on disk: ``<prefix>_<specimen hash>.npz`` and its ``.json`` info.
 
-    The checkpoint is written first and the info last, both atomically, so a
-    specimen whose info exists is complete; one whose files cannot be read is
-    prepared again (:meth:`lookup` returns None for it).
+    The checkpoint is written first and the info last, both atomically (a temporary
+    file, then ``os.replace``), so a specimen whose info exists is complete.
+    :meth:`obtain` is what a test calls: under a lock per specimen (``fcntl.flock`` on
+    ``<prefix>_<hash>.lock``, released by the system when its holder dies) it reads
+    the cached specimen or prepares and stores it, so that when several processes
+    want the same specimen at once one prepares it and the others wait and read it.
+    A cached specimen that cannot be read (a truncated or damaged file, another
+    specimen's info) is reported in one line and prepared again.
     """
 
     def __init__(self, directory=None, prefix: str = "specimen"):
@@ -164,23 +170,50 @@ class SpecimenCache:
     def path(self, config) -> Path:
         return self.directory / f"{self.prefix}_{config.specimen_hash()}.npz"
 
-    def lookup(self, config) -> tuple[Path, dict] | None:
-        """``(checkpoint, info)`` of a complete cached specimen, else None."""
+    def check(self, config) -> str | None:
+        """Why the cached specimen of ``config`` cannot be used (None: it can; a missing
+        one is ``"missing"``)."""
         path = self.path(config)
         meta = path.with_suffix(".json")
         if not (path.is_file() and meta.is_file()):
-            return None
+            return "missing"
         try:
             info = json.loads(meta.read_text())
-            if not zipfile.is_zipfile(path):
-                return None
-        except (OSError, ValueError):
+        except (OSError, ValueError) as exc:
+            return f"its info {meta.name} cannot be read ({type(exc).__name__})"
+        key = info.get("specimen_key") if isinstance(info, dict) else None
+        if key is not None and _canonical(key) != _canonical(config.specimen_key()):
+            return f"its info {meta.name} describes another specimen"
+        try:
+            with zipfile.ZipFile(path) as z:
+                bad = z.testzip()  # reads every member, checks its CRC
+                if bad is not None:
+                    return f"{path.name} is damaged (member {bad})"
+                if "meta.npy" not in z.namelist():
+                    return f"{path.name} is not an agridem checkpoint"
+        except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
+            return f"{path.name} is truncated or damaged ({type(exc).__name__})"
+        return None
+
+    def lookup(self, config, log: Log | None = None) -> tuple[Path, dict] | None:
+        """``(checkpoint, info)`` of a complete, readable cached specimen, else None
+        (an unreadable one is reported through ``log``, or as a warning)."""
+        reason = self.check(config)
+        if reason is not None:
+            if reason != "missing":
+                msg = (f"warning: cached specimen {self.path(config)} cannot be used: "
+                       f"{reason}; preparing it again")
+                if log is not None:
+                    log(msg)
+                else:
+                    warnings.warn(msg, RuntimeWarning, stacklevel=2)
             return None
+        info = json.loads(self.path(config).with_suffix(".json").read_text())
         info["reused"] = True
-        return path, info
+        return self.path(config), info
 
     def store(self, sim: Simulation, config, info: dict) -> Path:
-        """Save ``sim`` and ``info`` for ``config``; returns the checkpoint path."""
+        """Save ``sim`` and ``info`` for ``config`` (atomically); returns the checkpoint path."""
         path = self.path(config)
         path.parent.mkdir(parents=True, exist_ok=True)
         sim.save_checkpoint(path)
@@ -189,3 +222,40 @@ class SpecimenCache:
         tmp.write_text(json.dumps(info, indent=2))
         os.replace(tmp, meta)
         return path
+
+    @contextmanager
+    def locked(self, config) -> Iterator[None]:
+        """Hold the lock of ``config``'s specimen for the block (waits for its holder)."""
+        import fcntl
+
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            fh = open(self.path(config).with_suffix(".lock"), "a")
+        except OSError:  # a cache one may only read: nothing is written there either
+            yield
+            return
+        with fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    def obtain(self, config, prepare: Callable[[], tuple[Simulation, dict]],
+               log: Log | None = None) -> tuple[Path, dict]:
+        """``(checkpoint, info)``: the cached specimen, or ``prepare()``'s, stored.
+
+        ``prepare`` returns the prepared simulation and its info; it runs in one
+        process at a time per specimen, and only when no readable specimen is cached.
+        """
+        with self.locked(config):
+            found = self.lookup(config, log)
+            if found is not None:
+                return found
+            sim, info = prepare()
+            return self.store(sim, config, info), info
+
+
+def _canonical(value) -> str:
+    """A JSON text that compares equal for the same key (tuples as lists, keys sorted)."""
+    return json.dumps(value, sort_keys=True, default=str)
