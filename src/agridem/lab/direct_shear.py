@@ -516,13 +516,13 @@ def run_pressure(cfg: DirectShearConfig, stress: float, beds: Path,
     ck = PressureCheckpoint.from_spec(checkpoint)
     with recording(ck):
         found = ck.load() if ck is not None else None
+        resumed_at = None if found is None else found[0].step
         if found is None:
             sim = Simulation.load_checkpoint(beds)
             assign_microparameters(sim, cfg)
             info, saved = consolidate(sim, cfg, stress, progress), None
         else:
             sim, _, saved = found
-        resumed_at = None if found is None else sim.step
             info = saved["loading"]
         t1 = time.perf_counter()
         out = shear(sim, cfg, stress, progress, snapshot_dir, checkpoint=ck, resume=saved,

@@ -486,13 +486,13 @@ def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
     ck = PressureCheckpoint.from_spec(checkpoint)
     with recording(ck):
         found = ck.load() if ck is not None else None
+        resumed_at = None if found is None else found[0].step
         if found is None:
             sim = Simulation.load_checkpoint(specimen)
             assign_microparameters(sim, cfg)
             stage, saved = "compress", None
         else:
             sim, stage, saved = found
-        resumed_at = None if found is None else sim.step
         if stage == "compress":
             info, saved = compress(sim, cfg, stress, progress, checkpoint=ck, resume=saved), None
         else:
