@@ -40,6 +40,7 @@ import numpy as np
 
 from agridem._version import __version__
 from agridem.errors import ConfigError
+from agridem.lab.specimen import archive_damage
 
 __all__ = ["RunCheckpoints", "PressureCheckpoint", "config_hash", "read_lab", "write_lab",
            "DEFAULT_EVERY_S", "RESUME_DIR", "object_state", "restore_object", "crack_log_state",
@@ -191,12 +192,15 @@ class PressureCheckpoint:
             return None
         try:
             meta = json.loads(latest.read_text())
+            damage = (archive_damage(self.folder / meta["state"], "meta.npy")
+                      or archive_damage(self.folder / meta["lab"], "__meta__.npy"))
+            if damage is not None:
+                raise ValueError(damage)
             sim = Simulation.load_checkpoint(self.folder / meta["state"])
             progress = read_lab(self.folder / meta["lab"])
         except _READ_ERRORS as exc:
-            warnings.warn(f"checkpoint {latest.parent} cannot be read ({type(exc).__name__}: "
-                          f"{exc}); running this pressure again from the specimen",
-                          RuntimeWarning, stacklevel=2)
+            warnings.warn(f"checkpoint {latest.parent} cannot be read ({exc}); running this "
+                          "pressure again from the specimen", RuntimeWarning, stacklevel=2)
             return None
         self.seq = int(meta["seq"])
         self._last_step = sim.step
@@ -322,6 +326,8 @@ class RunCheckpoints:
         """The finished result at ``stress``, or None (not finished, or unreadable)."""
         path = self._result_path(stress)
         if not path.is_file():
+            return None
+        if archive_damage(path, "__meta__.npy") is not None:
             return None
         try:
             return read_lab(path)

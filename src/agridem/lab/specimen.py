@@ -39,7 +39,7 @@ from agridem.engine.walls import Wall
 from agridem.errors import SimulationError
 
 __all__ = ["ServoResult", "SpecimenCache", "cycle_to_rest", "deposit", "servo_compact",
-           "temporary_material", "default_cache_dir"]
+           "temporary_material", "default_cache_dir", "archive_damage"]
 
 Log = Callable[[str], None]
 
@@ -184,16 +184,7 @@ class SpecimenCache:
         key = info.get("specimen_key") if isinstance(info, dict) else None
         if key is not None and _canonical(key) != _canonical(config.specimen_key()):
             return f"its info {meta.name} describes another specimen"
-        try:
-            with zipfile.ZipFile(path) as z:
-                bad = z.testzip()  # reads every member, checks its CRC
-                if bad is not None:
-                    return f"{path.name} is damaged (member {bad})"
-                if "meta.npy" not in z.namelist():
-                    return f"{path.name} is not an agridem checkpoint"
-        except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
-            return f"{path.name} is truncated or damaged ({type(exc).__name__})"
-        return None
+        return archive_damage(path, "meta.npy")
 
     def lookup(self, config, log: Log | None = None) -> tuple[Path, dict] | None:
         """``(checkpoint, info)`` of a complete, readable cached specimen, else None
@@ -254,6 +245,22 @@ class SpecimenCache:
                 return found
             sim, info = prepare()
             return self.store(sim, config, info), info
+
+
+def archive_damage(path, member: str = "meta.npy") -> str | None:
+    """Why the ``.npz`` at ``path`` cannot be read (None: every member's CRC is right and
+    ``member`` is there)."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()  # reads every member, checks its CRC
+            if bad is not None:
+                return f"{path.name} is damaged (member {bad})"
+            if member not in z.namelist():
+                return f"{path.name} has no {member}"
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
+        return f"{path.name} is truncated or damaged ({type(exc).__name__})"
+    return None
 
 
 def _canonical(value) -> str:
