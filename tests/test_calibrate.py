@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import tomllib
 
 import pytest
@@ -92,7 +93,7 @@ def synthetic_lab(offset_dst: float = 15.0, full_shift: float = 0.1):
 
 def test_calibration_rst_then_dst_to_the_tolerance(tmp_path):
     evaluate, calls = synthetic_lab()
-    res = calibrate(None, "flax", evaluate=evaluate, seeds=(1, 2, 3))
+    res = calibrate(None, "flax", evaluate=evaluate, seeds=(1, 2, 3), confirm=("rst", "dst"))
     d = res.to_dict()
     assert d["status"] == "calibrated" and d["targets_deg"] == {"rst": 26.0, "dst": 47.4}
     for name in ("rst_quick", "dst_quick", "rst_full", "dst_full"):
@@ -194,3 +195,22 @@ def test_calibration_through_a_campaign_of_synthetic_tasks(tmp_path):
                           ev("synthetic", params, **kw), seeds=(1, 2), quick_then_full=False)
     assert again.params == res.params
     assert again.evaluations["tasks_reused"] == again.evaluations["tasks"]
+
+
+@pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
+def test_calibration_of_a_tiny_ring_shear_on_dask(tmp_path):
+    """The whole RST step on real (tiny) ring shear tasks: the angle measured at mu = 0.3
+    is found again from Table 6's 0.425, within the tolerance."""
+    from agridem.calibrate.campaign import Campaign
+    from agridem.calibrate.evaluate import LabEvaluator
+
+    tiny = dict(pressures=(25e3, 50e3), shear_displacement=2e-3, residual_window=(1e-3, 2e-3))
+    with Campaign(tmp_path, workers=2, progress=False) as campaign:
+        target = LabEvaluator(campaign, "flax", tiny)("rst", {"mu": 0.3, "k": 1e4,
+                                                             "mu_roll": 0.0}).phi_deg
+        res = calibrate(campaign, "flax", tests=("rst",), target_rst_deg=target, seeds=(1,),
+                        quick_then_full=False, overrides=tiny)
+    assert res.status == "calibrated", res.to_dict()
+    assert res.relative_errors["rst_quick"] < 0.02
+    assert res.evaluations["searches"]["rst-mu"] <= 8
+    assert res.history["tasks"].sum() == 2 * len(res.history)

@@ -9,14 +9,14 @@
    target, ``mu_roll`` (rolling resistance) is the second knob, searched at that mu;
    a target still out of reach (or below the bottom of the range) is reported with
    the range measured and the parameter that would reach it, not forced.
-2. **Confirmation** (``quick_then_full``): one paper-size run at the point found.
-3. **DST, k.** With mu (and mu_roll) fixed, find k (log scale, ``bracket["k"]``) so
+2. **DST, k.** With mu (and mu_roll) fixed, find k (log scale, ``bracket["k"]``) so
    that the interface angle matches Table 2; then the RST angle is checked again at the
-   new k (the paper's argument: the RST hardly depends on k) and the DST confirmed at
-   paper size.
-4. **Replicates.** The quick case at the final point with every seed of ``seeds``:
+   new k (the paper's argument: the RST hardly depends on k).
+3. **Replicates.** The quick case at the final point with every seed of ``seeds``:
    the scatter of the angle gives the interval of each calibrated parameter (the
    angle's standard deviation over the local slope of the search).
+4. **Confirmation** (``quick_then_full``): one paper-size run at the final point of
+   each test in ``confirm`` (the ring shear by default).
 
 The lab tests are seen only through ``evaluate(test, params, quick=, seed=)``
 (default: :class:`~agridem.calibrate.evaluate.LabEvaluator` on ``campaign``), so the
@@ -272,9 +272,11 @@ def _replicates(run: _Run, state: dict, targets: dict, seeds, out: dict) -> None
             out["intervals"][test]["params"][param] = [lo, hi]
 
 
-def _confirm(run: _Run, state: dict, targets: dict, seed: int, out: dict) -> None:
-    """One paper-size run of each test at the final point."""
+def _confirm(run: _Run, state: dict, targets: dict, seed: int, out: dict, confirm) -> None:
+    """One paper-size run of each test of ``confirm`` at the final point."""
     for test, target in targets.items():
+        if test not in confirm:
+            continue
         out["achieved"][f"{test}_full"] = run.point(f"{test}-confirm", test, dict(state), False,
                                                     seed, target).phi_deg
 
@@ -282,12 +284,14 @@ def _confirm(run: _Run, state: dict, targets: dict, seed: int, out: dict) -> Non
 def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=None,
               target_dst_deg=None, tolerance: float = 0.02, params=("mu", "mu_roll", "k"),
               quick_then_full: bool = True, seeds=(1, 2, 3), bracket=None, evaluate=None,
-              overrides: dict | None = None) -> CalibrationResult:
+              overrides: dict | None = None, confirm=("rst",)) -> CalibrationResult:
     """Calibrate ``material``'s microparameters against the measured angles (module doc).
 
     ``evaluate``: the callback ``(test, params, quick=, seed=) -> Point or angle``
     (default: the lab tests on ``campaign``, with ``overrides`` for every config).
-    ``bracket``: ``{param: (lo, hi)}`` over :data:`DEFAULT_BRACKET`.
+    ``bracket``: ``{param: (lo, hi)}`` over :data:`DEFAULT_BRACKET`. ``confirm``: the
+    tests confirmed at paper size when ``quick_then_full`` (the ring shear by default: a
+    paper-size direct shear of 14,368 spheres runs for hours on a small machine).
     """
     tests = tuple(tests)
     ranges = check_options(tests, params, tolerance, seeds, bracket)
@@ -307,7 +311,7 @@ def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=N
     if not out["out_of_reach"]:
         _replicates(run, state, targets, seeds, out)
         if quick_then_full:
-            _confirm(run, state, targets, seed, out)
+            _confirm(run, state, targets, seed, out, confirm)
     return _result(run, pm, targets, state, out, tolerance, quick_then_full)
 
 

@@ -37,7 +37,7 @@ def calibrate(
     params: str = typer.Option("mu,mu_roll,k", "--params", help="Parameters the search may "
                                "change: mu, mu_roll, k."),
     quick_then_full: bool = typer.Option(True, "--quick-then-full/--quick-only",
-                                         help="Confirm on the paper-size test at the end."),
+                                         help="Confirm on the paper-size ring shear at the end."),
     seeds: str = typer.Option("1,2,3", "--seeds", help="Seeds of the replicates at the final "
                               "point (the first one runs the search)."),
     out: Path = typer.Option(Path("calibration_out"), "--out", help="Output directory."),
