@@ -19,6 +19,17 @@ from agridem.calibrate.tasks import synthetic_phi
 from agridem.errors import ConfigError
 
 
+@pytest.fixture(scope="module")
+def client():
+    """One LocalCluster of two workers for the module (its start and imports paid once)."""
+    from agridem.calibrate.cluster import local_cluster
+
+    cluster, client = local_cluster(2)
+    yield client
+    client.close()
+    cluster.close()
+
+
 def test_defaults_are_table_3():
     assert base_params("rst", "flax") == {"k": 7.5e4, "mu": 0.1, "mu_roll": 0.0}
     # the DST's base is the residue's RST-calibrated set (Table 6)
@@ -31,10 +42,10 @@ def test_defaults_are_table_3():
         default_values("damping")
 
 
-def test_sensitivity_table_and_figure(tmp_path):
+def test_sensitivity_table_and_figure(tmp_path, client):
     values = [0.1, 0.3, 0.6]
     pressures = (12.5e3, 25e3, 50e3)
-    with Campaign(tmp_path / "c", workers=2, progress=False) as campaign:
+    with Campaign(tmp_path / "c", progress=False, client=client) as campaign:
         res = sensitivity(campaign, "synthetic", "flax", "mu", values, pressures=pressures,
                           k=2e4)
         with pytest.raises(ConfigError, match="out of range"):
@@ -93,10 +104,10 @@ def test_commands_report_bad_options_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "o" / "store.sqlite").exists()  # refused before any work
 
 
-def test_campaign_status_command(tmp_path, capsys):
+def test_campaign_status_command(tmp_path, capsys, client):
     from agridem.calibrate.campaign import Task
 
-    with Campaign(tmp_path, workers=1, progress=False) as campaign:
+    with Campaign(tmp_path, progress=False, client=client) as campaign:
         campaign.run([Task("synthetic", {"mu": 0.2}, "ok"),
                       Task("synthetic", {"mu": 0.1, "fail": True}, "broken")])
     code, out, _ = cli(capsys, "campaign", "status", str(tmp_path))
@@ -108,3 +119,23 @@ def test_campaign_status_command(tmp_path, capsys):
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert (s["done"], s["failed"], s["total"]) == (1, 1, 2)
+
+
+def test_morris_screening_ranks_the_parameters(tmp_path, client):
+    """On the synthetic phi, k's effect is exactly 3 deg per decade (no interaction), so
+    mu* = 3 log10(range) and sigma = 0; mu and mu_r are non-linear (sigma > 0)."""
+    from agridem.calibrate.morris import morris
+
+    with Campaign(tmp_path / "c", progress=False, client=client) as campaign:
+        res = morris(campaign, "synthetic", "flax", trajectories=3, pressures=(25e3, 50e3))
+        with pytest.raises(ConfigError, match="trajectories"):
+            morris(campaign, "synthetic", "flax", trajectories=1)
+    table = res.table.set_index("param")
+    assert len(res.samples) == 3 * (3 + 1)
+    assert table.loc["k", "mu_star"] == pytest.approx(3.0 * math.log10(1e5 / 7.5e2))
+    assert table.loc["k", "sigma"] == pytest.approx(0.0, abs=1e-9)
+    assert table.loc["mu", "mu_star"] > 0 and table.loc["mu_roll", "mu_star"] > 0
+    assert list(res.samples["phi_deg"]) == pytest.approx(
+        [synthetic_phi(m, r, k) for k, m, r in res.samples[["k", "mu", "mu_roll"]].values])
+    files = res.write(tmp_path / "out")
+    assert all((tmp_path / "out" / f).is_file() for f in files)

@@ -130,10 +130,13 @@ class Campaign:
     ``threads_per_worker``: numba threads of each task (default: the cores shared
     out; on an existing cluster, a lab test's default for its size). ``progress``:
     the rich progress bar; ``log``: a function for lines when there is none.
+    ``client``: a :class:`distributed.Client` to use (shared by several campaigns;
+    not closed by this one).
     """
 
     def __init__(self, directory, *, scheduler: str | None = None, workers: int | None = None,
-                 threads_per_worker: int | None = None, progress: bool = True, log=None):
+                 threads_per_worker: int | None = None, progress: bool = True, log=None,
+                 client=None):
         from agridem.lab.runner import prepare_out
 
         self.directory = prepare_out(directory, "campaign directory")
@@ -148,7 +151,8 @@ class Campaign:
             self.workers, self.threads = workers, threads_per_worker
         self.store = ResultStore(self.directory, driver=True)
         self._cluster = None
-        self._client = None
+        self._client = client
+        self._own_client = client is None
 
     # ------------------------------------------------------------------ cluster
     @property
@@ -165,9 +169,9 @@ class Campaign:
 
     def close(self) -> None:
         """Stop the LocalCluster (if this campaign started one) and close the store."""
-        if self._client is not None:
+        if self._client is not None and self._own_client:
             self._client.close()
-            self._client = None
+        self._client = None
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None

@@ -11,7 +11,9 @@ LocalCluster (``--workers``) or an existing cluster (``--scheduler``); a command
 again reuses what was done. Outputs in ``--out``: ``sensitivity_<test>_<param>.csv``,
 ``.json`` and ``.png`` (the stress against the parameter, one line per normal stress).
 Without ``--values``, Table 3's range; the other parameters at their base values
-(:mod:`agridem.calibrate.sensitivity`).
+(:mod:`agridem.calibrate.sensitivity`). ``--method morris`` screens ``--params`` together
+instead (Morris elementary effects through SALib, :mod:`agridem.calibrate.morris`):
+``morris_<test>.csv`` (mu*, sigma), ``_samples.csv``, ``.json`` and ``.png``.
 """
 from __future__ import annotations
 
@@ -47,6 +49,12 @@ def sensitivity(
     threads: Optional[int] = typer.Option(None, "--threads", help="numba threads per worker."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress "
                                   "bar."),
+    method: str = typer.Option("oat", "--method", help="oat: one parameter at a time (the "
+                               "paper's); morris: Morris elementary effects over --params."),
+    params: str = typer.Option("k,mu,mu_roll", "--params", help="With --method morris: the "
+                               "parameters screened together."),
+    trajectories: int = typer.Option(4, "--trajectories", help="With --method morris: "
+                                     "trajectories (runs = trajectories x (params + 1))."),
 ) -> None:
     """Sensitivity of the RST / DST stress to one microparameter, one line per normal stress."""
     from agridem.calibrate.campaign import Campaign
@@ -55,17 +63,30 @@ def sensitivity(
     from agridem.cli.options import parse_pressures
     from agridem.presets import get_paper_material
 
+    from agridem.cli.campaign import parse_names
+    from agridem.cli.options import check_range
+    from agridem.errors import ConfigError
+
     vals = parse_floats(values, "--values") if values is not None else None
     if test not in ("rst", "dst"):
-        from agridem.errors import ConfigError
-
         raise ConfigError(f"--test = {test!r} is not one of rst, dst")
+    if method not in ("oat", "morris"):
+        raise ConfigError(f"--method = {method!r} is not one of oat, morris")
     vals = check_options(test, param, vals)
     get_paper_material(material)
     fixed = {}
     if pressures is not None:
         fixed["pressures"] = parse_pressures(pressures)
+    if method == "morris":
+        names = parse_names(params, "--params", ("k", "mu", "mu_roll"))
+        if len(names) < 2:
+            raise ConfigError(f"--params = {params!r}: Morris screens at least two parameters")
+        check_range("--trajectories", trajectories, 2, 1000)
     folder = common_options(workers, threads, scheduler, out, campaign_dir)
+    if method == "morris":
+        _morris(test, material, names, trajectories, quick, seed, fixed, out, folder,
+                scheduler, workers, threads, progress)
+        return
     typer.echo(f"sensitivity: {test} on {material}, {param} = "
                f"{', '.join(f'{v:g}' for v in vals)}" + (" (quick case)" if quick else ""))
     with Campaign(folder, scheduler=scheduler, workers=workers, threads_per_worker=threads,
@@ -81,4 +102,23 @@ def sensitivity(
         line = f"  {param} = {value:g}: tau = {taus} kPa"
         line += f", phi = {phi:.2f} deg" if phi == phi else ""
         typer.echo(line + (f"  (failed: {err})" if isinstance(err, str) else ""))
+    typer.echo(f"results in {out}: {', '.join(files)}")
+
+
+def _morris(test, material, names, trajectories, quick, seed, fixed, out, folder, scheduler,
+            workers, threads, progress) -> None:
+    from agridem.calibrate.campaign import Campaign
+    from agridem.calibrate.morris import morris
+
+    typer.echo(f"Morris screening: {test} on {material} over {', '.join(names)}, "
+               f"{trajectories} trajectories ({trajectories * (len(names) + 1)} runs)"
+               + (" (quick case)" if quick else ""))
+    with Campaign(folder, scheduler=scheduler, workers=workers, threads_per_worker=threads,
+                  progress=progress, log=typer.echo) as campaign:
+        res = morris(campaign, test, material, params=names, trajectories=trajectories,
+                     quick=quick, seed=seed, **fixed)
+    files = res.write(out)
+    for row in res.indices:
+        typer.echo(f"  {row['param']}: mu* = {row['mu_star']:.2f} deg, sigma = "
+                   f"{row['sigma']:.2f} deg (over its {row['unit']})")
     typer.echo(f"results in {out}: {', '.join(files)}")
