@@ -143,6 +143,11 @@ def test_rolling_friction_is_the_second_knob():
     assert res.params["mu"] == DEFAULT_BRACKET["mu"][1] and res.params["mu_roll"] > 0
     assert res.relative_errors["rst_quick"] < 0.02
     assert "rst-mu_roll" in set(res.history["step"])
+    # a start read off a map: the first point asked for is there
+    res = calibrate(None, "flax", tests=("rst",), target_rst_deg=40.0, evaluate=evaluate,
+                    seeds=(1,), quick_then_full=False, start={"mu": 0.75, "mu_roll": 0.2})
+    assert res.rows[0]["mu"] == 0.75 and res.rows[0]["mu_roll"] == 0.2
+    assert res.status == "calibrated"
 
 
 def test_out_of_reach_names_the_range_and_the_parameter():

@@ -284,7 +284,8 @@ def _confirm(run: _Run, state: dict, targets: dict, seed: int, out: dict, confir
 def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=None,
               target_dst_deg=None, tolerance: float = 0.02, params=("mu", "mu_roll", "k"),
               quick_then_full: bool = True, seeds=(1, 2, 3), bracket=None, evaluate=None,
-              overrides: dict | None = None, confirm=("rst",)) -> CalibrationResult:
+              overrides: dict | None = None, confirm=("rst",),
+              start: dict | None = None) -> CalibrationResult:
     """Calibrate ``material``'s microparameters against the measured angles (module doc).
 
     ``evaluate``: the callback ``(test, params, quick=, seed=) -> Point or angle``
@@ -292,6 +293,8 @@ def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=N
     ``bracket``: ``{param: (lo, hi)}`` over :data:`DEFAULT_BRACKET`. ``confirm``: the
     tests confirmed at paper size when ``quick_then_full`` (the ring shear by default: a
     paper-size direct shear of 14,368 spheres runs for hours on a small machine).
+    ``start``: where the searches begin (``{"mu": .., "mu_roll": .., "k": ..}``, e.g. read
+    off a phi(mu, mu_r) map; default the residue's Table 6 values and mu_r = 0).
     """
     tests = tuple(tests)
     ranges = check_options(tests, params, tolerance, seeds, bracket)
@@ -301,6 +304,11 @@ def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=N
     state = {"mu": min(max(m.mu, ranges["mu"][0]), ranges["mu"][1]),
              "mu_roll": float(m.rolling_friction or 0.0),
              "k": min(max(m.kn, ranges["k"][0]), ranges["k"][1])}
+    for name, value in (start or {}).items():
+        if name not in state:
+            raise ConfigError(f"start = {start}: {name!r} is not one of {', '.join(PARAMS)}")
+        lo, hi = ranges[name]
+        state[name] = min(max(float(value), lo), hi)
     out = {"searches": {}, "reachable": {}, "achieved": {}, "out_of_reach": [],
            "intervals": {}}
     seed = seeds[0]
