@@ -13,7 +13,8 @@ fresh ``--out`` (or ``--fresh``) to time the calibration itself.
 
 Usage::
 
-    python benchmarks/calibrate_flax.py --out /tmp/cal_flax --json benchmarks/results/calibrate_flax.json
+    python benchmarks/calibrate_flax.py --out /tmp/cal_flax \
+        --json benchmarks/results/calibrate_flax.json
     python benchmarks/calibrate_flax.py --tests rst --quick-only      # the RST search alone
     python benchmarks/calibrate_flax.py --all --out /tmp/cal_all       # the five residues
 """

@@ -127,8 +127,9 @@ class Campaign:
     ``scheduler``: address of an existing Dask scheduler (default: a LocalCluster,
     started at the first task that needs computing). ``workers``: LocalCluster
     processes (default: one per core, or cores // ``threads_per_worker``);
-    ``threads_per_worker``: numba threads of each task (default: the cores shared
-    out; on an existing cluster, a lab test's default for its size). ``progress``:
+    ``threads_per_worker``: numba threads of each task (default: one for a specimen
+    below 2,000 particles, where threads do not pay, else the cores shared out; on an
+    existing cluster, all the worker's cores). ``progress``:
     the rich progress bar; ``log``: a function for lines when there is none.
     ``client``: a :class:`distributed.Client` to use (shared by several campaigns;
     not closed by this one).
@@ -143,12 +144,14 @@ class Campaign:
         self.scheduler = scheduler
         self.progress = progress
         self.log = log
-        if scheduler is None:
+        self.threads = threads_per_worker
+        self.share = None  # a task's share of the cores when its threads are not given
+        if scheduler is None and client is None:
             from agridem.calibrate.cluster import default_layout
 
-            self.workers, self.threads = default_layout(workers, threads_per_worker)
+            self.workers, self.share = default_layout(workers, threads_per_worker)
         else:
-            self.workers, self.threads = workers, threads_per_worker
+            self.workers = workers
         self.store = ResultStore(self.directory, driver=True)
         self._cluster = None
         self._client = client
@@ -222,7 +225,7 @@ class Campaign:
         for key in keys:
             t = by_key[key]
             fut = client.submit(execute, key, t.test, t.canonical, str(self.out_dir(key)),
-                                self.threads, key=f"agridem-{t.test}-{key[:12]}-"
+                                self.threads, self.share, key=f"agridem-{t.test}-{key[:12]}-"
                                 f"{uuid.uuid4().hex[:6]}", pure=False)
             futures[fut] = key
         pending = set(futures)

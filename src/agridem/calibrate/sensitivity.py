@@ -159,15 +159,16 @@ def sensitivity(campaign, test: str, material: str, param: str, values=None, *,
     sets = [{**base, param: v} for v in values]
     pts = points(campaign, test, material, sets, quick=quick, seeds=(seed,), overrides=fixed)
     result = SensitivityResult(test, material, param, values, base)
+    nan = math.nan
     for v, pt in zip(values, pts):
+        tail = (test, material, seed, quick, pt.wall_s, pt.reused)
         if pt.errors:
-            result.rows.append(dict(zip(_COLUMNS, (param, v, math.nan, math.nan, math.nan,
-                                                   math.nan, math.nan, math.nan, test, material,
-                                                   seed, quick, pt.wall_s, pt.reused, pt.errors[0]))))
+            values_row = (param, v, nan, nan, nan, nan, nan, nan, *tail, pt.errors[0])
+            result.rows.append(dict(zip(_COLUMNS, values_row)))
             continue
         for sig, tau, meas in zip(pt.normal_stress_pa, pt.shear_stress_pa,
                                   pt.normal_stress_measured_pa):
-            result.rows.append(dict(zip(_COLUMNS, (param, v, sig, tau, pt.phi_deg,
-                                                   pt.cohesion_pa, pt.r2, meas, test, material,
-                                                   seed, quick, pt.wall_s, pt.reused, None))))
+            values_row = (param, v, sig, tau, pt.phi_deg, pt.cohesion_pa, pt.r2, meas, *tail,
+                          None)
+            result.rows.append(dict(zip(_COLUMNS, values_row)))
     return result

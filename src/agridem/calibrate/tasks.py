@@ -143,14 +143,18 @@ def _kept_result(out: Path, key: str) -> dict | None:
     return data if isinstance(data, dict) and data.get("key") == key else None
 
 
-def _run_lab(test: str, config: dict, out: Path, threads: int | None) -> tuple[dict, dict]:
+def _run_lab(test: str, config: dict, out: Path, threads: int | None,
+             share: int | None) -> tuple[dict, dict]:
     import agridem.lab as lab
     from agridem.lab.runner import default_threads, set_threads
 
     cls = lab.lab_test(test).config_class
     cfg = cls.from_dict(dict(config))
     if threads is None:
-        threads = default_threads(getattr(cfg, "n_particles", 0), 1)
+        n = getattr(cfg, "n_particles", 0)
+        threads = default_threads(n, 1)
+        if share is not None and threads > 1:
+            threads = share
     set_threads(threads)
     if "threads" in cfg.to_dict():
         cfg = cfg.with_params(threads=threads)
@@ -159,8 +163,12 @@ def _run_lab(test: str, config: dict, out: Path, threads: int | None) -> tuple[d
     return dict(result.summary), dict(result.observables)
 
 
-def execute(key: str, test: str, config: dict, out: str, threads: int | None = None) -> dict:
+def execute(key: str, test: str, config: dict, out: str, threads: int | None = None,
+            share: int | None = None) -> dict:
     """Run one task here and return its record (``status`` ``done`` or ``failed``).
+
+    ``threads``: numba threads for the run; None: one for a small specimen, else
+    ``share`` (this worker's share of its machine's cores) or all the cores.
 
     Never raises for a failing simulation or config: the error comes back as one line
     in the record, so that the campaign stores it and goes on.
@@ -179,7 +187,7 @@ def execute(key: str, test: str, config: dict, out: str, threads: int | None = N
             module, name = TASK_KINDS[test].split(":")
             summary, observables = getattr(importlib.import_module(module), name)(config, path)
         else:
-            summary, observables = _run_lab(test, config, path, threads)
+            summary, observables = _run_lab(test, config, path, threads, share)
     except Exception as exc:  # noqa: BLE001 - every failure is the task's, kept in one line
         return {"key": key, "status": "failed", "error": one_line_error(exc),
                 "wall_s": time.perf_counter() - t0, **where}
