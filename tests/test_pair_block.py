@@ -239,13 +239,13 @@ def test_the_cut_between_threads_and_the_fused_sweep_change_no_bit():
                 flat = kernels.flat_views(balls, act, wall_contacts)
                 kernels.cycle_balls(balls, pairs, act, flat, wall_contacts, walls, sim.props,
                                     sim.gravity, sim.dt, chunk_max, parts, one, late, late_chunks,
-                                    True, wall_sums)
+                                    True, wall_sums, None)
             else:
                 flat = kernels.flat_views(balls, act, wall_contacts)
                 kernels.pair_forces(balls, pairs, act, flat, sim.props, sim.gravity, sim.dt, parts,
-                                    one)
+                                    one, None)
                 kernels.advance_balls(balls, pairs, act, flat, wall_contacts, walls, sim.props,
-                                      sim.dt, chunk_max, parts, wall_sums)
+                                      sim.dt, chunk_max, parts, wall_sums, None)
             results.append([a.copy() for a in (balls.pos, balls.vel, balls.spin, balls.accel,
                                                balls.e_slip, balls.e_damp, act.fs, act.load,
                                                wall_contacts.force, chunk_max, wall_sums)])
@@ -309,7 +309,7 @@ def test_the_one_material_shortcut_changes_no_bit(local_damping):
             for a, s in zip(tup, keep):
                 a[...] = s
         kernels.pair_forces(balls, pairs, act, kernels.flat_views(balls, act, sim.wall_contacts),
-                            sim.props, sim.gravity, sim.dt, parts, material)
+                            sim.props, sim.gravity, sim.dt, parts, material, None)
         results.append([a.copy() for a in (balls.force, balls.torque, balls.e_slip, balls.e_dash,
                                            act.fs, act.fn, act.cflag, act.load)])
     assert np.abs(results[0][0]).max() > 0

@@ -32,7 +32,7 @@ from agridem.engine.contact import rolling_on, with_rolling_state
 from agridem.engine.contact.table import build_table, check_ball_pairs, check_override
 from agridem.engine.contact.table import lawless_pairs
 from agridem.engine.health import HEALTH_INTERVAL, check_health, fail_nonfinite
-from agridem.engine.kernels import chunk_buffer, run_cycles
+from agridem.engine.kernels import chunk_buffer, rolling_views, run_cycles
 from agridem.engine.materials import CONVENTIONS, Material
 from agridem.engine.observables import Observables
 from agridem.engine.operations import Callback, Operation, OperationHost, Periodic
@@ -482,7 +482,9 @@ class Simulation(WallHost, OperationHost, Observables):
         done, status = run_cycles(self.balls, self.pairs, state.active, self.wall_contacts,
                                   self.walls, self.props, self.gravity, self.dt, self.skin,
                                   self._active_skin_range(), steps, self._chunk,
-                                  self._wall_disp, numba.get_num_threads())
+                                  self._wall_disp, numba.get_num_threads(),
+                                  rolling_views(self.balls, state.active, state.wall_contacts)
+                                  if rolling else None)
         self.step += done
         self.time += done * self.dt
         if status == 1:

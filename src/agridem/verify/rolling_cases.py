@@ -325,6 +325,10 @@ def case_rolling_determinism() -> list[CaseResult]:
                              _state_equal(runs[0], runs[1]), 0.0,
                              f"differing arrays (balls, pair history, wall moments) after 1000 "
                              f"steps of 600 balls; largest |M| {moved:.3g} N m"))
+        # Equal runs prove nothing if neither carried a moment (a rolling path compiled out).
+        out.append(check_abs("rolling resistance determinism moments carried", 1.0,
+                             float(moved > 0.0 and float(runs[1].balls.e_roll.sum()) > 0.0),
+                             0.0, "1 = both the moments and the rolling slip energy non-zero"))
     a = _bed()
     a.run(800)
     b = _bed()

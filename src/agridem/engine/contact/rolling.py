@@ -12,10 +12,10 @@ without a branch, so that the kernels run it over a law block in vector
 instructions (:func:`agridem.engine.kernels.block.rolling_sweep`).
 
 ``mu_r = 0`` everywhere is the linear model to the bit and at its cost: the state
-arrays (``Active.mr``, ``WallContacts.mr``) then have no rows; the kernels read that
-length once per call, and their scalar sweeps branch on it, a setting, so the branch is
-predicted (:func:`rolling_on`, :func:`with_rolling_state`); the law's vector loops are
-untouched.
+arrays (``Active.mr``, ``WallContacts.mr``) then have no rows (:func:`rolling_on`,
+:func:`with_rolling_state`), and the cycle's kernels get None for their ``rolling``
+argument (:class:`agridem.engine.kernels.flat.Rolling`), so numba compiles them without
+the rolling code; the law's vector loops are untouched.
 """
 from __future__ import annotations
 

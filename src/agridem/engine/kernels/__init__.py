@@ -41,7 +41,7 @@ from agridem.engine.kernels.active import (
     filter_active_serial,
     move_history,
 )
-from agridem.engine.kernels.flat import CHUNK, FAST, Flat, flat_views
+from agridem.engine.kernels.flat import CHUNK, FAST, Flat, Rolling, flat_views, rolling_views
 from agridem.engine.kernels.block import PAIR_BLOCK, pair_scratch
 from agridem.engine.kernels.integrate import advance_balls
 from agridem.engine.kernels.pair_pass import one_ball_material, pair_forces
@@ -66,7 +66,7 @@ from agridem.engine.kernels.wall_pass import sum_wall_loads, wall_sums_buffer
 __all__ = [
     "CHUNK", "FAST", "PAIR_BLOCK", "SERIAL_BELOW", "Flat", "advance_balls", "advance_walls",
     "balance_parts", "chunk_buffer", "cycle_balls", "cycle_balls_serial", "end2_index",
-    "filter_active", "filter_active_serial", "flat_views", "mark_late", "move_history",
+    "filter_active", "filter_active_serial", "flat_views", "rolling_views", "Rolling", "mark_late", "move_history",
     "one_ball_material", "pair_forces", "pair_scratch", "quat_rotate", "run_cycles",
     "store_key_points", "sum_wall_loads", "update_wall_geometry", "wall_key_displacement",
     "wall_sums_buffer",

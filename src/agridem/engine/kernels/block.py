@@ -21,8 +21,10 @@ Rules (the measurements behind them: docs/performance.md):
   change that drops them has made the law scalar again.
 - Rolling resistance (physics.md 11) is a sweep of its own (:func:`rolling_sweep`) over
   columns of its own, run only when some pair has it: without it the two law loops are
-  the same instructions as before (the counts above); the scalar sweeps of the passes
-  branch on whether the rolling moments have rows, a setting (predicted) read once per call.
+  the same instructions as before (the counts above), and the passes' ``rolling``
+  argument is None, which drops their rolling branches at compile time
+  (:class:`~agridem.engine.kernels.flat.Rolling`): a branch on an array's length, even
+  one always predicted, cost the model without rolling resistance 10-15 %.
 - The block is small (32 contacts): 64 or 256 put the columns at 512 B or 2 KiB
   strides, where their loads and stores collide in the L1 cache.
 - Columns at fixed distances apart let LLVM prove that the loads and stores do not

@@ -48,8 +48,7 @@ def store3(a, i, x, y, z):
 class Flat(NamedTuple):
     """Flat views (row ``i`` at ``3 * i`` or ``8 * i``) of the ``(n, 3)`` and ``(m, 8)``
     arrays that the sweep indexes: the balls', the active slots' and (``w_*``) the wall
-    contacts' (``mr``, ``w_mr``: the rolling moments, empty without rolling resistance).
-    Made once per cycle loop by :func:`flat_views` (module docstring)."""
+    contacts'. Made once per cycle loop by :func:`flat_views` (module docstring)."""
 
     pos: np.ndarray
     vel: np.ndarray
@@ -69,8 +68,6 @@ class Flat(NamedTuple):
     w_point: np.ndarray
     w_q: np.ndarray
     w_nrm: np.ndarray
-    mr: np.ndarray
-    w_mr: np.ndarray
 
 
 @njit(cache=True)
@@ -83,5 +80,23 @@ def flat_views(balls, active, wall_contacts):
                 active.nold.reshape(-1), wall_contacts.fs.reshape(-1),
                 wall_contacts.nold.reshape(-1), wall_contacts.force.reshape(-1),
                 wall_contacts.point.reshape(-1), wall_contacts.q.reshape(-1),
-                wall_contacts.nrm.reshape(-1), active.mr.reshape(-1),
-                wall_contacts.mr.reshape(-1))
+                wall_contacts.nrm.reshape(-1))
+
+
+class Rolling(NamedTuple):
+    """What the sweep of a model with rolling resistance (physics.md 11) adds: the flat
+    views of the rolling moments of the active slots (``mr``) and of the wall contacts
+    (``w_mr``), and the balls' rolling slip energies. The kernels take it as an argument
+    that is None in a model without rolling resistance: numba then drops every
+    ``rolling is not None`` branch before compiling, so such a model runs the code it
+    ran before rolling resistance existed, with no argument or field more to unpack."""
+
+    mr: np.ndarray
+    w_mr: np.ndarray
+    e_roll: np.ndarray
+
+
+def rolling_views(balls, active, wall_contacts) -> Rolling:
+    """The :class:`Rolling` views of a model with rolling resistance (views: the sweep's
+    stores land in ``active.mr``, ``wall_contacts.mr`` and ``balls.e_roll``)."""
+    return Rolling(active.mr.reshape(-1), wall_contacts.mr.reshape(-1), balls.e_roll)

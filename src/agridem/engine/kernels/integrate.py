@@ -104,7 +104,7 @@ def damped_kick(force, velocity, alpha, inv_mass, dt, fixed):
 
 @njit(cache=True, parallel=True)
 def advance_balls(balls, pairs, active, flat, wall_contacts, walls, props, dt, chunk_max, parts,
-                  wall_sums):
+                  wall_sums, rolling):
     """Gather the end2 pair forces, compute wall contacts, damp, kick and drift every
     ball (gravity and the end1 pair forces are in ``balls.force`` from
     :func:`~agridem.engine.kernels.pair_pass.pair_forces`).
@@ -123,12 +123,13 @@ def advance_balls(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
         for c in range(parts[p], parts[p + 1]):
             advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt,
                           chunk_max, c, every, 0, True, wall_sums, block_in, block_out,
-                          block_slot, block_ball)
+                          block_slot, block_ball, rolling)
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, chunk_max, c,
-                  late, phase, accel, wall_sums, block_in, block_out, block_slot, block_ball):
+                  late, phase, accel, wall_sums, block_in, block_out, block_slot, block_ball,
+                  rolling):
     """:func:`advance_balls` for the balls ``i`` of chunk ``c`` with ``late[i] ==
     phase`` (:func:`~agridem.engine.kernels.schedule.cycle_balls`); phase 1 merges its
     maxima into ``chunk_max[c]``.
@@ -199,12 +200,6 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
     wl_center = walls.center
     wl_velocity = walls.velocity
     wl_spin = walls.spin
-    # Rolling resistance (physics.md 11): end2's moments, the wall contacts' moments;
-    # nothing of it runs without (the arrays then have no rows).
-    a_mr = flat.mr
-    w_mr = flat.w_mr
-    b_e_roll = balls.e_roll
-    rolling = w_mr.shape[0] > 0  # the wall contacts'; end2's: a_mr's rows
     n = balls.pos.shape[0]
     has_moment = c_mbb.shape[0] == pairs.pj.shape[0] and pairs.pj.shape[0] > 0
     dmax = 0.0
@@ -241,12 +236,12 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
             tz -= a * a_load[8 * slot + 5]
         if has_moment:
             tx, ty, tz = bond_moments(active, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
-        if a_mr.shape[0] > 0:
+        if rolling is not None:
             for q in range(a_col_ptr[i], a_col_ptr[i + 1]):
                 slot = np.uint32(a_col_idx[q])
-                tx += a_mr[3 * slot]
-                ty += a_mr[3 * slot + 1]
-                tz += a_mr[3 * slot + 2]
+                tx += rolling.mr[3 * slot]
+                ty += rolling.mr[3 * slot + 1]
+                tz += rolling.mr[3 * slot + 2]
         store3(b_force, i, fx, fy, fz)
         store3(b_torque, i, tx, ty, tz)
     # The wall contacts, in blocks as in the pair pass: a scalar sweep that resolves
@@ -311,8 +306,8 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
                     w_fn[k] = 0.0
                     for d in range(3):
                         w_fs[3 * k + d] = 0.0
-                    if rolling:
-                        store3(w_mr, k, 0.0, 0.0, 0.0)
+                    if rolling is not None:
+                        store3(rolling.w_mr, k, 0.0, 0.0, 0.0)
                 store3(w_force, k, 0.0, 0.0, 0.0)
                 w_arm[k] = 0.0
                 continue
@@ -353,14 +348,14 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
             block_in[_WU2X + col] = u2x
             block_in[_WU2Y + col] = u2y
             block_in[_WU2Z + col] = u2z
-            if rolling:
+            if rolling is not None:
                 # A wall's curvature is taken as zero: Rbar = R (A-18); end2's spin is the
                 # wall's.
                 block_in[_MUR + col] = props[mi, np.uint32(wl_material[w]), P_MU_R]
                 block_in[_RBAR + col] = r
-                block_in[_MRX + col] = w_mr[3 * k]
-                block_in[_MRY + col] = w_mr[3 * k + 1]
-                block_in[_MRZ + col] = w_mr[3 * k + 2]
+                block_in[_MRX + col] = rolling.w_mr[3 * k]
+                block_in[_MRY + col] = rolling.w_mr[3 * k + 1]
+                block_in[_MRZ + col] = rolling.w_mr[3 * k + 2]
                 block_in[_W1X + col] = w0x
                 block_in[_W1Y + col] = w0y
                 block_in[_W1Z + col] = w0z
@@ -373,7 +368,7 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
         if nb == 0:
             break
         block_law(block_in, block_out, nb, dt)
-        if rolling:
+        if rolling is not None:
             rolling_sweep(block_in, block_out, nb, dt)
         for s in range(nb):
             k = np.uint32(block_slot[s])
@@ -404,16 +399,16 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
             b_torque[3 * j] -= a * (ny * gz - nz * gy)
             b_torque[3 * j + 1] -= a * (nz * gx - nx * gz)
             b_torque[3 * j + 2] -= a * (nx * gy - ny * gx)
-            if rolling:
+            if rolling is not None:
                 # The wall (end2) takes +M, the ball -M; the moving wall works on it.
                 mx = block_in[_MRX + s]
                 my = block_in[_MRY + s]
                 mz = block_in[_MRZ + s]
-                store3(w_mr, k, mx, my, mz)
+                store3(rolling.w_mr, k, mx, my, mz)
                 b_torque[3 * j] -= mx
                 b_torque[3 * j + 1] -= my
                 b_torque[3 * j + 2] -= mz
-                b_e_roll[j] += block_in[_EMUR + s]
+                rolling.e_roll[j] += block_in[_EMUR + s]
                 w_e_work[k] -= (mx * block_in[_W2X + s] + my * block_in[_W2Y + s]
                                 + mz * block_in[_W2Z + s]) * dt
         if nb < PAIR_BLOCK:

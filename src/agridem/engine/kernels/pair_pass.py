@@ -102,7 +102,7 @@ from agridem.engine.kernels.flat import CHUNK, FAST, load3, store3
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(balls, pairs, active, flat, props, gravity, dt, parts, one_material):
+def pair_forces(balls, pairs, active, flat, props, gravity, dt, parts, one_material, rolling):
     """Forces of the active ball-ball candidate pairs (``active``, see
     :func:`~agridem.engine.kernels.active.filter_active`), row by row (ball ``i`` and its
     pairs ``i < j``): the pair pass alone, the reference order that the fused sweep
@@ -123,7 +123,7 @@ def pair_forces(balls, pairs, active, flat, props, gravity, dt, parts, one_mater
         block_in, block_out, block_pair, block_slot, block_ball = pair_scratch()
         pair_rows(balls, pairs, active, flat, props, gravity, dt, min(n, parts[p] * CHUNK),
                   min(n, parts[p + 1] * CHUNK), one_material, block_in, block_out, block_pair,
-                  block_slot, block_ball)
+                  block_slot, block_ball, rolling)
 
 
 @njit(cache=True)
@@ -145,7 +145,7 @@ def one_ball_material(material):
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_material, block_in,
-              block_out, block_pair, block_slot, block_ball):
+              block_out, block_pair, block_slot, block_ball, rolling):
     """The pair pass over rows ``r0:r1``, in blocks of up to ``PAIR_BLOCK`` contacts:
     a scalar sweep over the active candidates that lists the contacts (their state,
     properties and the two balls' data into the block), the geometry and the law over
@@ -188,11 +188,6 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
     a_fn = active.fn
     a_nold = flat.nold
     a_cflag = active.cflag
-    # Rolling resistance (physics.md 11): moments only where some pair has it; the
-    # branches on ``rolling`` are on a setting, and the law's sweeps stay as they are.
-    a_mr = flat.mr
-    b_e_roll = balls.e_roll
-    rolling = a_mr.shape[0] > 0
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     g0 = gravity[0]
@@ -211,7 +206,7 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
         for s in range(PAIR_BLOCK):
             block_props(block_in, s, props, mo, mo)
             block_in[_IMS + s] = 1.0
-            if rolling:
+            if rolling is not None:
                 block_in[_MUR + s] = props[mo, mo, P_MU_R]
     if not has_bonds:
         for s in range(PAIR_BLOCK):
@@ -304,13 +299,13 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
                 block_in[_IMS + c] = imi + b_inv_mass[j]
             if has_bonds:
                 block_in[_BONDED + c] = 1.0 if bonded else 0.0
-            if rolling:
+            if rolling is not None:
                 if not uniform:
                     block_in[_MUR + c] = props[mi, mj, P_MU_R]
                 block_in[_RBAR + c] = ri * rj / (ri + rj)
-                block_in[_MRX + c] = a_mr[3 * slot]
-                block_in[_MRY + c] = a_mr[3 * slot + 1]
-                block_in[_MRZ + c] = a_mr[3 * slot + 2]
+                block_in[_MRX + c] = rolling.mr[3 * slot]
+                block_in[_MRY + c] = rolling.mr[3 * slot + 1]
+                block_in[_MRZ + c] = rolling.mr[3 * slot + 2]
             block_pair[c] = k
             block_slot[c] = slot
             block_ball[c] = ii
@@ -327,12 +322,12 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
                     a_nold[3 * slot + d] = 0.0
                 for d in range(8):
                     a_load[8 * slot + d] = 0.0
-                if rolling:
+                if rolling is not None:
                     for d in range(3):
-                        a_mr[3 * slot + d] = 0.0
+                        rolling.mr[3 * slot + d] = 0.0
         # Sweep 2: geometry and the law, in vector instructions.
         law_sweep(block_in, block_out, nb, dt)
-        if rolling:
+        if rolling is not None:
             rolling_sweep(block_in, block_out, nb, dt)
         # Sweep 3: the stores, the bonds, end1's share.
         for s in range(nb):
@@ -365,12 +360,12 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
             row_ends = 1.0 if i != e_i else 0.0
             b_e_slip[e_i] += e_slip_row * row_ends
             b_e_dash[e_i] += e_dash_row * row_ends
-            if rolling:
-                b_e_roll[e_i] += e_roll_row * row_ends
+            if rolling is not None:
+                rolling.e_roll[e_i] += e_roll_row * row_ends
             e_i = i
             e_slip_row = e_slip_row * (1.0 - row_ends) + e_slip
             e_dash_row = e_dash_row * (1.0 - row_ends) + e_dash
-            if rolling:
+            if rolling is not None:
                 # The moment on end2 (+M) goes with the record's slot, end1 takes -M; a
                 # contact beyond the reference gap carries none (reset, A-17).
                 inside = block_out[_OGAP + s] <= block_in[_RGAP + s]
@@ -379,7 +374,7 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
                 mz = block_in[_MRZ + s] if inside else 0.0
                 e_roll_row = (e_roll_row * (1.0 - row_ends)
                               + (block_in[_EMUR + s] if inside else 0.0))
-                store3(a_mr, sq, mx, my, mz)
+                store3(rolling.mr, sq, mx, my, mz)
                 b_torque[3 * i] -= mx
                 b_torque[3 * i + 1] -= my
                 b_torque[3 * i + 2] -= mz
@@ -436,8 +431,8 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
     if r1 > r0:
         b_e_slip[e_i] += e_slip_row
         b_e_dash[e_i] += e_dash_row
-        if rolling:
-            b_e_roll[e_i] += e_roll_row
+        if rolling is not None:
+            rolling.e_roll[e_i] += e_roll_row
 
 
 @njit(cache=True)

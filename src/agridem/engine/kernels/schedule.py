@@ -43,7 +43,7 @@ ACTIVE_SHRINK_AFTER = 32
 
 @njit(cache=True, parallel=True)
 def cycle_balls(balls, pairs, active, flat, wall_contacts, walls, props, gravity, dt, chunk_max,
-                parts, one_material, late, late_chunks, accel, wall_sums):
+                parts, one_material, late, late_chunks, accel, wall_sums, rolling):
     """:func:`~agridem.engine.kernels.pair_pass.pair_forces` and
     :func:`~agridem.engine.kernels.integrate.advance_balls` in one sweep, chunk by chunk.
 
@@ -60,7 +60,8 @@ def cycle_balls(balls, pairs, active, flat, wall_contacts, walls, props, gravity
     nparts = parts.shape[0] - 1
     for p in prange(nparts):
         _sweep_chunks(balls, pairs, active, flat, wall_contacts, walls, props, gravity, dt,
-                      chunk_max, parts[p], parts[p + 1], one_material, late, accel, wall_sums)
+                      chunk_max, parts[p], parts[p + 1], one_material, late, accel, wall_sums,
+                      rolling)
     if nparts > 1:
         for p in prange(nparts):
             block_in, block_out, block_pair, block_slot, block_ball = pair_scratch()
@@ -68,30 +69,30 @@ def cycle_balls(balls, pairs, active, flat, wall_contacts, walls, props, gravity
                 if late_chunks[c] != 0:
                     advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt,
                                   chunk_max, c, late, 1, accel, wall_sums, block_in,
-                                  block_out, block_slot, block_ball)
+                                  block_out, block_slot, block_ball, rolling)
 
 
 @njit(cache=True)
 def cycle_balls_serial(balls, pairs, active, flat, wall_contacts, walls, props, gravity, dt,
-                       chunk_max, one_material, late, accel, wall_sums):
+                       chunk_max, one_material, late, accel, wall_sums, rolling):
     """:func:`cycle_balls` on the calling thread (small models, see ``SERIAL_BELOW``)."""
     _sweep_chunks(balls, pairs, active, flat, wall_contacts, walls, props, gravity, dt,
-                  chunk_max, 0, chunk_max.shape[0], one_material, late, accel, wall_sums)
+                  chunk_max, 0, chunk_max.shape[0], one_material, late, accel, wall_sums, rolling)
 
 
 @njit(cache=True)
 def _sweep_chunks(balls, pairs, active, flat, wall_contacts, walls, props, gravity, dt,
-                  chunk_max, c0, c1, one_material, late, accel, wall_sums):
+                  chunk_max, c0, c1, one_material, late, accel, wall_sums, rolling):
     """Chunks ``c0:c1``, each one's pair rows then its phase-0 advance (one thread)."""
     n = balls.pos.shape[0]
     block_in, block_out, block_pair, block_slot, block_ball = pair_scratch()
     for c in range(c0, c1):
         pair_rows(balls, pairs, active, flat, props, gravity, dt, min(n, c * CHUNK),
                   min(n, (c + 1) * CHUNK), one_material, block_in, block_out, block_pair,
-                  block_slot, block_ball)
+                  block_slot, block_ball, rolling)
         advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, chunk_max,
                       c, late, 0, accel, wall_sums, block_in, block_out, block_slot,
-                      block_ball)
+                      block_ball, rolling)
 
 
 @njit(cache=True)
@@ -172,7 +173,7 @@ def _adapt_active_skin(skin2, since, stale, smallest, largest):
 
 @njit(cache=True)
 def run_cycles(balls, pairs, active, wall_contacts, walls, props, gravity, dt, skin,
-               active_skin, nsteps, chunk_max, wall_disp, threads):
+               active_skin, nsteps, chunk_max, wall_disp, threads, rolling):
     """Run up to ``nsteps`` cycles; stop after a step that needs a neighbour rebuild.
 
     The active candidates (:func:`~agridem.engine.kernels.active.filter_active`) are
@@ -186,7 +187,10 @@ def run_cycles(balls, pairs, active, wall_contacts, walls, props, gravity, dt, s
     Returns ``(steps_done, status)``: status 0 = done, 1 = rebuild needed,
     2 = non-finite positions. ``wall_disp[0]`` carries the wall displacement
     since the last build between calls. ``threads``: numba's thread count, one run
-    of chunks each (:func:`balance_parts`; passed in, module docstring).
+    of chunks each (:func:`balance_parts`; passed in, module docstring). ``rolling``:
+    the :class:`~agridem.engine.kernels.flat.Rolling` views when some pair has rolling
+    resistance, else None (a None argument lets numba compile the sweep without the
+    rolling code).
     The balls' accelerations are those of the last cycle when the loop runs all
     ``nsteps``; after an early return they are stale (``Simulation.run`` reads them
     only at the end of a segment of cycles, where the loop ran to its end).
@@ -221,11 +225,12 @@ def run_cycles(balls, pairs, active, wall_contacts, walls, props, gravity, dt, s
                     mark_late(pairs, active, parts, late, late_chunks)
         if serial:
             cycle_balls_serial(balls, pairs, active, flat, wall_contacts, walls, props, gravity,
-                               dt, chunk_max, one_material, late, s == nsteps - 1, wall_sums)
+                               dt, chunk_max, one_material, late, s == nsteps - 1, wall_sums,
+                               rolling)
         else:
             cycle_balls(balls, pairs, active, flat, wall_contacts, walls, props, gravity, dt,
                         chunk_max, parts, one_material, late, late_chunks, s == nsteps - 1,
-                        wall_sums)
+                        wall_sums, rolling)
         dw = advance_walls(walls, dt, wall_sums)
         if dw > 0.0:
             wall_disp[0] = dw
