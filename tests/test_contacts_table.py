@@ -10,12 +10,12 @@ from agridem.engine.simulation import Simulation
 R = 1e-3
 
 
-def _packing(bonds: bool = False) -> Simulation:
+def _packing(bonds: bool = False, rolling: float = 0.0) -> Simulation:
     sim = Simulation(gravity=(0.0, 0.0, -9.81), seed=1)
     extra = dict(pb_kn=2e10, pb_ks=2e10, pb_ten=1e9, pb_coh=1e9, pb_rmul=1.0) if bonds else {}
     sim.add_material(Material("g", kn=1e4, ks=1e4, mu=0.5, density=2000.0, local_damping=0.7,
-                              **extra))
-    sim.add_material(Material("w", kn=0.0, ks=0.0, mu=0.3))
+                              rolling_friction=rolling, **extra))
+    sim.add_material(Material("w", kn=0.0, ks=0.0, mu=0.3, rolling_friction=rolling))
     sim.add_plane("floor", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), "w")
     sim.add_plane("left", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), "w")
     rng = np.random.default_rng(4)
@@ -88,3 +88,25 @@ def test_contacts_of_an_empty_model():
     sim.add_material(Material("g", kn=1e4, ks=1e4, mu=0.5))
     table = sim.contacts()
     assert len(table) == 0 and {"kind", "end1", "end2", "fn", "bonded"} <= set(table.columns)
+
+
+def test_contacts_carry_the_rolling_moments():
+    """With rolling resistance the table holds each contact's moment on end2: the state's,
+    in the contact plane, within the limit mu_r Rbar |Fn| (physics.md 11); without it,
+    zeros."""
+    assert not _packing().contacts()[["roll_mx", "roll_my", "roll_mz"]].to_numpy().any()
+    mu_r = 0.2
+    sim = _packing(rolling=mu_r)
+    table = sim.contacts()
+    moment = table[["roll_mx", "roll_my", "roll_mz"]].to_numpy()
+    size = np.linalg.norm(moment, axis=1)
+    pp = (table.kind == "ball-ball").to_numpy()
+    assert size[pp].max() > 0 and size[~pp].max() > 0
+    history = sim.pair_history()
+    slots = [int(k) for k in np.flatnonzero(history["cflag"])]
+    assert np.abs(history["mr"][slots]).sum() == pytest.approx(np.abs(moment[pp]).sum())
+    normal = table[["nx", "ny", "nz"]].to_numpy()
+    assert np.abs(np.einsum("ij,ij->i", moment, normal)).max() <= 1e-9 * size.max()
+    rbar = np.where(pp, R / 2, R)  # equal balls; a wall counts as flat
+    limit = mu_r * rbar * np.abs(table.fn.to_numpy())
+    assert np.all(size <= limit * (1 + 1e-9) + 1e-18)

@@ -44,7 +44,9 @@ class Observables:
         bond together), its normal part ``fn`` (compression positive) and shear part
         ``fs_x, fs_y, fs_z``, ``bonded`` and, where bonded, the bond's normal force
         ``bond_fn`` (tension positive), shear force ``bond_fs_*``, twisting moment
-        ``bond_mt`` and bending moment ``bond_mb_*`` on end2 (0 elsewhere).
+        ``bond_mt`` and bending moment ``bond_mb_*`` on end2 (0 elsewhere), and the
+        rolling-resistance moment on end2 ``roll_mx, roll_my, roll_mz`` (N m, physics.md
+        11; end1 receives its opposite; 0 without rolling resistance).
         """
         import pandas as pd
 
@@ -192,7 +194,7 @@ def _columns(n: int) -> dict[str, np.ndarray]:
         out[name] = np.zeros(n)
     out["bonded"] = np.zeros(n, bool)
     for name in ("bond_fn", "bond_fs_x", "bond_fs_y", "bond_fs_z", "bond_mt",
-                 "bond_mb_x", "bond_mb_y", "bond_mb_z"):
+                 "bond_mb_x", "bond_mb_y", "bond_mb_z", "roll_mx", "roll_my", "roll_mz"):
         out[name] = np.zeros(n)
     return out
 
@@ -224,6 +226,7 @@ def _pair_rows(sim) -> dict[str, np.ndarray]:
     # The last step's geometry: its positions are x^n = x^{n+1} - dt v^{n+1/2}.
     start = balls.pos[end1] - sim.dt * balls.vel[end1]
     out["x"], out["y"], out["z"] = (start + arm1[:, None] * normal).T
+    out["roll_mx"], out["roll_my"], out["roll_mz"] = history["mr"][sel].T
     if bonds:
         out["bonded"] = bonded[sel]
         out["bond_fn"] = pairs.fbn[sel]
@@ -244,4 +247,6 @@ def _wall_rows(sim) -> dict[str, np.ndarray]:
     _split_force(out, wc.force[sel], wc.nold[sel])
     out["gap"] = wc.gap[sel]
     out["x"], out["y"], out["z"] = wc.point[sel].T
+    if wc.mr.shape[0]:
+        out["roll_mx"], out["roll_my"], out["roll_mz"] = wc.mr[sel].T
     return out

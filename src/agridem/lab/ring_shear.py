@@ -274,7 +274,8 @@ def compress(sim: Simulation, cfg: RingShearConfig, stress: float,
     stress is within ``stress_tolerance`` of the target and the mean
     unbalanced-force ratio is below ``equilibrium_ratio``.
     The servo's speed limit follows physics.md 6:
-    ``v_max = I_target (H/d) sqrt(p/rho')`` so that compression, too, is quasi-static.
+    ``v_max = I (H/d) sqrt(p/rho')`` (``I``: ``compression_inertial_number``, by default
+    ``inertial_number_target``) so that compression, too, is quasi-static.
     With ``checkpoint`` the stage is saved at the top of its loop when due; ``resume``
     (what such a checkpoint saved, ``sim`` loaded from it) continues it.
     """
@@ -282,7 +283,10 @@ def compress(sim: Simulation, cfg: RingShearConfig, stress: float,
     if resume is None:
         rho = _inertial_density(sim)
         h = ring_specimen_height(cfg, walls)
-        vmax = cfg.inertial_number_target * (h / cfg.diameter) * math.sqrt(stress / rho)
+        i_compress = (cfg.compression_inertial_number
+                      if cfg.compression_inertial_number is not None
+                      else cfg.inertial_number_target)
+        vmax = i_compress * (h / cfg.diameter) * math.sqrt(stress / rho)
         servo = sim.servo(walls["top"], stress, cfg.area, (0.0, 0.0, -1.0),
                           gain=cfg.servo_gain, max_speed=vmax)
         step0, z_prev = sim.step, float(walls["top"].center[2])

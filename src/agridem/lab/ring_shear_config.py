@@ -80,7 +80,9 @@ class RingShearConfig(LabConfig):
         longer moves" when, over the last ``settle_window`` steps, it moved less
         than ``settle_tolerance`` particle diameters, the measured stress is
         within ``stress_tolerance`` of the target and the mean unbalanced-force
-        ratio is below ``equilibrium_ratio``.
+        ratio is below ``equilibrium_ratio``. The servo's speed cap is set by
+        ``compression_inertial_number`` (None: ``inertial_number_target``), so that a
+        study of the shear rate can shear faster or slower from the same consolidation.
 
     Shearing
         The angular velocity gives the inertial number ``inertial_number_target``
@@ -137,6 +139,7 @@ class RingShearConfig(LabConfig):
     residual_window: tuple[float, float] = (0.060, 0.100)
     inertial_number_target: float = 9.7e-4
     inertial_number_limit: float = 1e-3
+    compression_inertial_number: float | None = None
     shear_band_diameters: float = 10.0
     shear_speed: float | None = None
     record_interval: float = 0.5e-3
@@ -206,6 +209,8 @@ class RingShearConfig(LabConfig):
                     and 0 < self.inertial_number_target <= self.inertial_number_limit,
                     f"0 < I <= inertial_number_limit = {self.inertial_number_limit:g}, "
                     "the quasi-static limit")
+        if self.compression_inertial_number is not None:
+            self._positive("compression_inertial_number")
         self._positive("shear_band_diameters")
         if self.shear_speed is not None:
             self._positive("shear_speed", "m/s")
