@@ -260,3 +260,20 @@ def test_real_ring_shear_tasks_on_one_and_two_workers_agree_bitwise(tmp_path):
         assert campaign._client is None
     assert all(o.reused for o in again)
     assert [o.summary for o in again] == [o.summary for o in results[1]]
+
+
+def test_campaign_on_an_existing_scheduler(tmp_path):
+    """``scheduler=ADDRESS``: the tasks go to a cluster started elsewhere (here, by hand)."""
+    from agridem.calibrate.cluster import connect, local_cluster
+
+    cluster, client = local_cluster(1)
+    try:
+        with Campaign(tmp_path, scheduler=cluster.scheduler_address, progress=False) as campaign:
+            out = campaign.run([Task("synthetic", {"mu": 0.25}, "remote")])
+            assert out[0].status == "done" and out[0].summary["phi_deg"] == synthetic_phi(0.25)
+        assert client.status == "running"  # the campaign's own client closed, not the cluster
+    finally:
+        client.close()
+        cluster.close()
+    with pytest.raises(ConfigError, match="cannot connect to a Dask scheduler"):
+        connect("tcp://127.0.0.1:9", timeout_s=1.0)
