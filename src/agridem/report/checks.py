@@ -99,14 +99,17 @@ def _calibration_warnings(study: Study) -> list[Warning_]:
             out.append(Warning_(where, "calibration", m))
         if name not in paper:
             continue
+        tol = cal.raw.get("tolerance") or TOLERANCE
         for test, phi, measured in (("rst", cal.phi_rst_deg, paper[name].measured_rst_deg),
                                     ("dst", cal.phi_dst_deg, paper[name].measured_dst_deg)):
             err = relative_error(phi, measured)
-            if err is not None and abs(err) > TOLERANCE:
-                out.append(Warning_(where, "target out of reach",
-                                    f"{test}: phi = {phi:.2f} deg against {measured:g} deg "
-                                    f"measured, relative error {err:+.1%} (the paper's "
-                                    f"criterion: within {TOLERANCE:.0%})"))
+            if err is None or abs(err) <= TOLERANCE:
+                continue
+            kind = "target out of reach" if abs(err) > tol else "above the paper's 2 %"
+            out.append(Warning_(where, kind,
+                                f"{test}: phi = {phi:.2f} deg against {measured:g} deg "
+                                f"measured, relative error {err:+.1%} (this calibration's "
+                                f"tolerance {tol:.0%}, the paper's {TOLERANCE:.0%})"))
     return out
 
 

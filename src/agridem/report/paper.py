@@ -55,8 +55,9 @@ QUICK_REDUCTIONS = [
     "N/m: Table 3 goes to 1e5, whose runs take 3 times the steps of 1e4; mu 0.025, 0.1, "
     "0.75 in the RST, 0.1, 0.425, 0.75 in the DST); the RST's mu analysis at k = 7.5e3 N/m "
     "(the paper's own calibration stiffness, section 4.1.5) instead of Table 3's 7.5e4",
-    "calibration: flax only (RST and DST), one seed (no replicate interval), no paper-size "
-    "confirmation, k searched in 7.5e2-2.5e4 N/m",
+    "calibration: flax only (RST and DST), to 5 % instead of the paper's 2 % (the quick "
+    "cases' two-stress angles scatter by about a degree), one seed (no replicate "
+    "interval), no paper-size confirmation, k searched in 7.5e2-2.5e4 N/m",
     "validation at Table 6: flax only",
 ]
 
@@ -113,7 +114,7 @@ def quick_plan(residues=RESIDUES) -> Plan:
                 rst_sensitivity_fixed={"mu": {"k": 7.5e3}},
                 sensitivity_material=flax[0] if flax else "flax",
                 calibrate_rst=flax, calibrate_dst=flax, validate_rst=flax, validate_dst=flax,
-                seeds=(1,), quick_then_full=False,
+                seeds=(1,), tolerance=0.05, quick_then_full=False,
                 bracket={"k": (7.5e2, 2.5e4)}, reductions=list(QUICK_REDUCTIONS))
 
 
