@@ -91,6 +91,10 @@ def _intro(study: Study) -> list[str]:
                + (f", {n} simulations" if n is not None else "")
                + (f" ({prov.get('n_reused')} reused from the store)"
                   if prov.get("n_reused") else "") + ".")
+    if idx.get("complete") is False:
+        out.append(f"**Not complete**: this page shows what had finished by "
+                   f"{prov.get('finished_utc', '?')}; the job goes on (or was stopped), and "
+                   "the same command again resumes it from the campaign's store.")
     if idx.get("reductions"):
         out.append("What this run left out or reduced: " + "; ".join(idx["reductions"]) + ".")
     return out

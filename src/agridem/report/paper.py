@@ -55,9 +55,10 @@ QUICK_REDUCTIONS = [
     "N/m: Table 3 goes to 1e5, whose runs take 3 times the steps of 1e4; mu 0.025, 0.1, "
     "0.75 in the RST, 0.1, 0.425, 0.75 in the DST); the RST's mu analysis at k = 7.5e3 N/m "
     "(the paper's own calibration stiffness, section 4.1.5) instead of Table 3's 7.5e4",
-    "calibration: flax only (RST and DST), to 5 % instead of the paper's 2 % (the quick "
-    "cases' two-stress angles scatter by about a degree), one seed (no replicate "
-    "interval), no paper-size confirmation, k searched in 7.5e2-2.5e4 N/m",
+    "calibration: flax only (RST and DST), to 10 % instead of the paper's 2 % (the "
+    "angle of the quick cases' two stresses scatters by a few degrees from run to run, "
+    "docs/report.md), one seed (no replicate interval), no paper-size confirmation, k "
+    "searched in 7.5e2-2.5e4 N/m",
     "validation at Table 6: flax only",
 ]
 
@@ -114,7 +115,7 @@ def quick_plan(residues=RESIDUES) -> Plan:
                 rst_sensitivity_fixed={"mu": {"k": 7.5e3}},
                 sensitivity_material=flax[0] if flax else "flax",
                 calibrate_rst=flax, calibrate_dst=flax, validate_rst=flax, validate_dst=flax,
-                seeds=(1,), tolerance=0.05, quick_then_full=False,
+                seeds=(1,), tolerance=0.10, quick_then_full=False,
                 bracket={"k": (7.5e2, 2.5e4)}, reductions=list(QUICK_REDUCTIONS))
 
 
@@ -187,10 +188,11 @@ def _evaluator(rec: _Recorder, plan: Plan, material: str):
     return evaluate
 
 
-def _calibrations(rec: _Recorder, plan: Plan, out: Path, log) -> tuple[list, list, list]:
+def _calibrations(rec: _Recorder, plan: Plan, out: Path, log, step_done, state: dict):
+    """Each residue's calibration (its files, its runs at the calibrated point) into
+    ``state``; the report is rewritten after each residue."""
     from agridem.calibrate.calibration import calibrate
 
-    cals, runs, failures = [], [], []
     for name in plan.calibrate_rst:
         tests = ("rst", "dst") if name in plan.calibrate_dst else ("rst",)
         log(f"calibration: {name} ({', '.join(tests)})")
@@ -201,20 +203,22 @@ def _calibrations(rec: _Recorder, plan: Plan, out: Path, log) -> tuple[list, lis
         except Exception as exc:  # noqa: BLE001 - one residue's failure ends only its part
             from agridem.calibrate.tasks import one_line_error
 
-            failures.append({"label": f"calibration {name}", "error": one_line_error(exc)})
+            state["failures"].append({"label": f"calibration {name}",
+                                      "error": one_line_error(exc)})
             continue
         folder = out / "calibration" / name
         res.write(folder)
-        cals.append({"material": name, "file": folder / "calibration.json"})
+        state["calibrations"].append({"material": name, "file": folder / "calibration.json"})
         achieved = res.achieved
         for test in tests:
             if f"{test}_quick" not in achieved and f"{test}_recheck_quick" not in achieved:
                 continue  # not run (the ring shear's target was out of reach)
             dirs = _run_dirs(rec, plan, test, name, dict(res.params), plan.seeds[0])
             if dirs:
-                runs.append({"test": test, "material": name, "role": "calibrated",
-                             "dirs": dirs})
-    return cals, runs, failures
+                state["runs"].append({"test": test, "material": name, "role": "calibrated",
+                                      "dirs": dirs})
+        step_done()
+    return state["calibrations"], state["runs"], state["failures"]
 
 
 def _validation(rec: _Recorder, plan: Plan, log) -> list[dict]:
@@ -254,34 +258,50 @@ def _provenance(rec: _Recorder, plan: Plan, command: str, started: str, wall: fl
 def run_paper(out, plan: Plan, *, scheduler: str | None = None, workers: int | None = None,
               progress: bool = True, log=print, command: str = "agridem paper"):
     """Run ``plan`` as one campaign in ``out/campaign``, write ``out/study.json`` and the
-    report; returns the :class:`~agridem.report.build.ReportFiles`."""
+    report; returns the :class:`~agridem.report.build.ReportFiles`.
+
+    The index and the report are written after each step as well (``complete`` false
+    until the last), so a long study's page shows what has finished so far.
+    """
     import datetime as _dt
 
     from agridem.calibrate.campaign import Campaign
-    from agridem.report.build import write_report
-    from agridem.report.study import write_index
 
     out = Path(out)
     t0 = time.perf_counter()
     started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    state = {"sensitivity": [], "calibrations": [], "runs": [], "failures": []}
     with Campaign(out / "campaign", scheduler=scheduler, workers=workers,
                   progress=progress, log=log) as campaign:
         rec = _Recorder(campaign)
-        sens = _sensitivities(rec, plan, out, log)
-        cals, runs, failures = _calibrations(rec, plan, out, log)
-        runs += _validation(rec, plan, log)
-        used_workers = campaign.workers
-    failures += [{"label": o.task.label or o.key[:16], "error": o.error}
-                 for o in rec.outcomes.values() if o.status != "done"]
-    index = {"title": "agridem paper", "quick": plan.quick, "residues": list(plan.residues),
-             "reductions": list(plan.reductions),
-             "plan": _plan_dict(plan), "sensitivity": sens, "calibrations": cals, "runs": runs,
-             "failures": failures,
-             "provenance": _provenance(rec, plan, command, started, time.perf_counter() - t0,
-                                       scheduler, used_workers)}
+
+        def step_done(complete: bool = False):
+            return _write(out, plan, rec, state, command, started, time.perf_counter() - t0,
+                          scheduler, campaign.workers, complete)
+
+        state["sensitivity"] = _sensitivities(rec, plan, out, log)
+        step_done()
+        _calibrations(rec, plan, out, log, step_done, state)
+        state["runs"] += _validation(rec, plan, log)
+        return step_done(complete=True)
+
+
+def _write(out: Path, plan: Plan, rec: _Recorder, state: dict, command: str, started: str,
+           wall: float, scheduler, workers, complete: bool):
+    """``study.json`` and the report of what has finished."""
+    from agridem.report.build import write_report
+    from agridem.report.study import write_index
+
+    failures = state["failures"] + [{"label": o.task.label or o.key[:16], "error": o.error}
+                                    for o in rec.outcomes.values() if o.status != "done"]
+    index = {"title": "agridem paper", "quick": plan.quick, "complete": complete,
+             "residues": list(plan.residues), "reductions": list(plan.reductions),
+             "plan": _plan_dict(plan), "sensitivity": [dict(e) for e in state["sensitivity"]],
+             "calibrations": [dict(c) for c in state["calibrations"]],
+             "runs": [dict(r) for r in state["runs"]], "failures": failures,
+             "provenance": _provenance(rec, plan, command, started, wall, scheduler, workers)}
     write_index(out, index)
-    files = write_report(out)
-    return files
+    return write_report(out)
 
 
 def _plan_dict(plan: Plan) -> dict:
