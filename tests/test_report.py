@@ -204,6 +204,19 @@ def test_the_page_is_self_contained(study):
     assert md.count("![") == len(files.figures)
 
 
+def test_an_unfinished_study_says_so(study, tmp_path):
+    root, _, _ = study
+    index = json.loads((root / "study.json").read_text())
+    index["complete"] = False
+    (root / "study.json").write_text(json.dumps(index))
+    try:
+        files = write_report(root, tmp_path / "partial")
+        assert "Not complete" in files.html.read_text()
+    finally:
+        index.pop("complete")
+        (root / "study.json").write_text(json.dumps(index))
+
+
 def test_report_needs_a_study_index(tmp_path):
     from agridem.errors import ConfigError
 
