@@ -48,9 +48,8 @@ def report(results: dict, materials, rates, seeds, png: Path | None) -> str:
             continue
         done = sorted(table)
         slow = done[:2] if len(done) >= 2 else done[:1]
-        # The slow limit per pressure: the mean over the seeds of the slowest rates run.
-        ref = np.mean([[r["residual_shear_stress_pa"] for r in table[x]] for x in slow],
-                      axis=(0, 1))
+        # The slow limit per pressure: the mean of every run at the two slowest rates.
+        ref = np.mean([r["residual_shear_stress_pa"] for x in slow for r in table[x]], axis=0)
         lines.append(f"{material} (mu = {mu:g}); slow limit from I = "
                      + ", ".join(f"{x:g}" for x in slow) + ": tau_res "
                      + " / ".join(f"{t / 1e3:.3f}" for t in ref) + " kPa")
@@ -64,7 +63,7 @@ def report(results: dict, materials, rates, seeds, png: Path | None) -> str:
                   else np.full(tau.shape[1], np.nan))
             phis = [r["phi_deg"] for r in table[rate]]
             lines.append(f"| {rate:g} | " + " / ".join(f"{x:.3f}" for x in ratio) + " | "
-                         + " / ".join(f"{x:.1f}" for x in se) + " | "
+                         + " / ".join("-" if np.isnan(x) else f"{x:.1f}" for x in se) + " | "
                          + " / ".join(f"{p:.2f}" for p in phis) + " | "
                          + f"{max(r['inertial_number_max'] for r in table[rate]):.2g} | "
                          + f"{int(np.mean([max(r['shear_steps']) for r in table[rate]]))} |")
