@@ -154,7 +154,8 @@ def test_a_run_whose_physics_broke_says_so_in_one_line(monkeypatch, capsys, tmp_
                         lambda cfg, cache_dir=None, log=None, threads=None: (tmp_path / "s.npz",
                                                                               {"reused": True}))
 
-    def broken(cfg, stress, specimen, progress=None, snapshot_dir=None, threads=None):
+    def broken(cfg, stress, specimen, progress=None, snapshot_dir=None, threads=None,
+               checkpoint=None):
         raise SimulationError("the stresses became non-finite at 3.00 mm of shear")
 
     monkeypatch.setattr(ring_shear, "run_pressure", broken)
@@ -168,16 +169,16 @@ def test_a_run_whose_physics_broke_says_so_in_one_line(monkeypatch, capsys, tmp_
 
 def test_the_physics_check_names_the_cause():
     from agridem.errors import SimulationError
-    from agridem.lab.ring_shear import _check_physics
+    from agridem.lab.shear_test import check_records
 
     row = {"displacement_m": 0.002, "shear_stress_pa": float("nan"), "normal_stress_pa": 1.0}
     with pytest.raises(SimulationError, match="non-finite at 2.00 mm"):
-        _check_physics([row], 25e3)
+        check_records([row], 25e3, "the top platen")
     lost = [{"displacement_m": 0.001 * i, "shear_stress_pa": 1.0, "normal_stress_pa": 10.0}
             for i in range(4)]
-    with pytest.raises(SimulationError, match="lost the specimen"):
-        _check_physics(lost, 25e3)
-    _check_physics([{**lost[0], "normal_stress_pa": 25e3}], 25e3)
+    with pytest.raises(SimulationError, match="the top disk lost the specimen"):
+        check_records(lost, 25e3, "the top disk")
+    check_records([{**lost[0], "normal_stress_pa": 25e3}], 25e3, "the top platen")
 
 
 def test_commands_are_registered_one_module_each():

@@ -194,17 +194,47 @@ def _parse_material(name: str, table: dict[str, Any]) -> PaperMaterial:
     )
 
 
-def load_paper_materials() -> dict[str, PaperMaterial]:
+def _read_user_file(path) -> dict[str, Any]:
+    """The ``[materials.*]`` tables of a user's materials file (the packaged file's format,
+    e.g. the ``materials.toml`` that ``agridem calibrate`` and ``agridem paper`` write)."""
+    from pathlib import Path
+
+    file = Path(path)
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"materials file {str(file)!r}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"materials file {str(file)!r}: invalid TOML: {exc}") from None
+    tables = data.get("materials")
+    if not isinstance(tables, dict) or not tables:
+        raise ConfigError(f"materials file {str(file)!r}: no [materials.<name>] table")
+    return {normalize_name(name): table for name, table in tables.items()}
+
+
+def load_paper_materials(path=None) -> dict[str, PaperMaterial]:
     """All materials of the paper, keyed by canonical name, in the data file's order.
 
-    The file is parsed on every call so that each caller gets its own (mutable)
-    :class:`Material` objects; it is tiny, so this costs nothing measurable.
+    ``path``: a materials file of the user's, in the same format, laid over the packaged
+    data: each of its ``[materials.<name>]`` tables replaces the fields it gives (a
+    calibrated ``kn``, ``mu`` or ``rolling_friction``) and keeps the paper's others (the
+    measured angles), or adds a material of its own. The file is parsed on every call so
+    that each caller gets its own (mutable) :class:`Material` objects; it is tiny, so this
+    costs nothing measurable.
     """
-    data = _read_data()
+    tables = {normalize_name(raw): dict(t) for raw, t in _read_data().get("materials", {}).items()}
+    if path is not None:
+        for name, table in _read_user_file(path).items():
+            tables[name] = {**tables.get(name, {}), **table}
     result: dict[str, PaperMaterial] = {}
-    for raw_name, table in data.get("materials", {}).items():
-        name = normalize_name(raw_name)
-        result[name] = _parse_material(name, table)
+    for name, table in tables.items():
+        try:
+            result[name] = _parse_material(name, table)
+        except ConfigError as exc:
+            if path is None:
+                raise
+            raise ConfigError(f"materials file {str(path)!r}: "
+                              + str(exc).removeprefix(f"{_DATA_FILE}: ")) from None
     return result
 
 
@@ -213,14 +243,15 @@ def material_names() -> tuple[str, ...]:
     return tuple(load_paper_materials())
 
 
-def get_paper_material(name: str) -> PaperMaterial:
-    """The :class:`PaperMaterial` called ``name`` (case, ``_`` and spaces are forgiven).
+def get_paper_material(name: str, path=None) -> PaperMaterial:
+    """The :class:`PaperMaterial` called ``name`` (case, ``_`` and spaces are forgiven);
+    ``path``: a user's materials file over the packaged data (:func:`load_paper_materials`).
 
     Raises:
         ConfigError: for an unknown name; the message lists the accepted names and, when
             there is one, the closest match.
     """
-    materials = load_paper_materials()
+    materials = load_paper_materials(path)
     key = normalize_name(name) if isinstance(name, str) else ""
     if key in materials:
         return materials[key]

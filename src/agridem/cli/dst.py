@@ -31,7 +31,7 @@ __all__ = ["dst", "OPTIONS"]
 
 #: The option that sets each field of DirectShearConfig (for the one-line errors).
 OPTIONS = {"residue": "--residue", "soil": "--soil", "k": "--k", "mu": "--mu",
-           "mu_roll": "--mu-roll",
+           "mu_roll": "--mu-roll", "materials_file": "--materials",
            "pressures": "--pressures", "shear_strain": "--strain", "n_soil": "--particles-soil",
            "n_residue": "--particles-residue", "seed": "--seed", "threads": "--threads",
            "shear_speed": "--shear-speed"}
@@ -44,9 +44,13 @@ def dst(
     k: Optional[float] = typer.Option(None, "--k", help="Residue stiffness kn = ks (N/m); "
                                       "default Table 6. The interface follows (inheritance)."),
     mu: Optional[float] = typer.Option(None, "--mu", help="Residue friction; default Table 6."),
-    mu_roll: float = typer.Option(0.0, "--mu-roll", help="Residue rolling friction mu_r "
-                                  "(physics.md 11), >= 0; the interface inherits min(mu_r) "
-                                  "with the soil's (0 in materials.toml)."),
+    mu_roll: Optional[float] = typer.Option(None, "--mu-roll", help="Residue rolling friction "
+                                            "mu_r (physics.md 11), >= 0; default the "
+                                            "material's; the interface inherits min(mu_r) "
+                                            "with the soil's (0 in materials.toml)."),
+    materials: Optional[Path] = typer.Option(None, "--materials", help="A materials file (the format of agridem/data/"
+                                          "materials.toml, e.g. the materials.toml of agridem "
+                                          "calibrate) over the paper's: its values replace Table 6's."),
     pressures: str = typer.Option("12.5e3,25e3,40e3", "--pressures",
                                   help="Normal stresses (Pa), comma separated."),
     strain: float = typer.Option(0.15, "--strain", help="Shear strain at the end (fraction of "
@@ -77,7 +81,7 @@ def dst(
     from agridem.lab.direct_shear import run_direct_shear
 
     cfg = _config(residue, soil, k, mu, pressures, strain, particles_soil, particles_residue,
-                  seed, quick, area_correction, shear_speed, threads, mu_roll)
+                  seed, quick, area_correction, shear_speed, threads, mu_roll, materials)
     check_run_folders(workers, out, cache_dir)
     typer.echo(f"direct shear test: {cfg.residue} on {cfg.soil}, {cfg.n_soil} + "
                f"{cfg.n_residue} spheres of {cfg.diameter * 1e3:g} mm, normal stresses "
@@ -95,11 +99,12 @@ def dst(
 
 
 def _config(residue, soil, k, mu, pressures, strain, particles_soil, particles_residue, seed,
-            quick, area_correction, shear_speed, threads, mu_roll=0.0):
+            quick, area_correction, shear_speed, threads, mu_roll=None, materials=None):
     """The validated, resolved config of the options (one-line errors naming the option)."""
     from agridem.lab.direct_shear_config import DirectShearConfig, quick_config
 
     overrides = {"residue": residue, "soil": soil, "k": k, "mu": mu, "mu_roll": mu_roll,
+                 "materials_file": None if materials is None else str(materials),
                  "pressures": parse_pressures(pressures), "shear_strain": strain, "seed": seed,
                  "area_correction": area_correction}
     optional = {"n_soil": particles_soil, "n_residue": particles_residue,

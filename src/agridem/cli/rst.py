@@ -35,6 +35,7 @@ __all__ = ["rst", "parse_pressures", "OPTIONS"]
 
 #: The option that sets each field of RingShearConfig (for the one-line errors).
 OPTIONS = {"material": "--material", "k": "--k", "mu": "--mu", "mu_roll": "--mu-roll",
+           "materials_file": "--materials",
            "pressures": "--pressures",
            "n_particles": "--particles", "diameter": "--diameter", "seed": "--seed",
            "shear_displacement": "--displacement", "residual_window": "--displacement",
@@ -50,8 +51,12 @@ def rst(
     k: Optional[float] = typer.Option(None, "--k", help="Particle stiffness kn = ks (N/m); "
                                       "default Table 6."),
     mu: Optional[float] = typer.Option(None, "--mu", help="Particle friction; default Table 6."),
-    mu_roll: float = typer.Option(0.0, "--mu-roll", help="Particle rolling friction mu_r "
-                                  "(physics.md 11); default 0, the paper's linear model."),
+    mu_roll: Optional[float] = typer.Option(None, "--mu-roll", help="Particle rolling friction "
+                                            "mu_r (physics.md 11); default the material's (0: "
+                                            "the paper's linear model)."),
+    materials: Optional[Path] = typer.Option(None, "--materials", help="A materials file (the format of agridem/data/"
+                                          "materials.toml, e.g. the materials.toml of agridem "
+                                          "calibrate) over the paper's: its values replace Table 6's."),
     pressures: str = typer.Option("12.5e3,25e3,50e3", "--pressures",
                                   help="Normal stresses (Pa), comma separated."),
     particles: Optional[int] = typer.Option(None, "--particles", help="Number of spheres "
@@ -89,7 +94,7 @@ def rst(
 
     cfg = _config(material, k, mu, pressures, particles, diameter, seed, quick, displacement,
                   shear_speed, inertial_number, bulk_density, particle_density, threads,
-                  mu_roll)
+                  mu_roll, materials)
     check_run_folders(workers, out, cache_dir)
     typer.echo(f"ring shear test: {cfg.material}, {cfg.n_particles} spheres of "
                f"{cfg.diameter * 1e3:g} mm, normal stresses "
@@ -110,13 +115,14 @@ def rst(
 
 def _config(material, k, mu, pressures, particles, diameter, seed, quick, displacement,
             shear_speed, inertial_number, bulk_density, particle_density, threads,
-            mu_roll=0.0):
+            mu_roll=None, materials=None):
     """The validated, resolved config of the options (one-line errors naming the option)."""
     import numba
 
     from agridem.lab.ring_shear import QUICK, RingShearConfig, quick_config
 
     overrides = {"material": material, "k": k, "mu": mu, "mu_roll": mu_roll,
+                 "materials_file": None if materials is None else str(materials),
                  "pressures": parse_pressures(pressures), "seed": seed}
     optional = {"n_particles": particles, "diameter": diameter,
                 "shear_displacement": displacement, "shear_speed": shear_speed,

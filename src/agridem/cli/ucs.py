@@ -23,7 +23,7 @@ __all__ = ["ucs", "OPTIONS"]
 #: The option that sets each field of UCSConfig (for the one-line errors).
 OPTIONS = {"material": "--material", "n_particles": "--particles",
            "bond_strength_scale": "--bond-strength-scale", "seed": "--seed",
-           "mu_roll": "--mu-roll"}
+           "mu_roll": "--mu-roll", "materials_file": "--materials"}
 
 
 def ucs(material: str = typer.Option("sandy-loam", "--material",
@@ -35,6 +35,9 @@ def ucs(material: str = typer.Option("sandy-loam", "--material",
         seed: int = typer.Option(1, "--seed", help="Seed of the specimen generation."),
         mu_roll: float = typer.Option(0.0, "--mu-roll", help="Rolling friction mu_r of the "
                                       "soil's contacts (physics.md 11); default 0."),
+        materials: Optional[Path] = typer.Option(None, "--materials", help="A materials file "
+                                                 "(the format of agridem/data/materials.toml) "
+                                                 "over the paper's."),
         threads: Optional[int] = typer.Option(None, "--threads", help="numba threads."),
         quiet: bool = typer.Option(False, "--quiet", help="Print only the summary.")) -> None:
     """Unconfined compression test of a bonded specimen: stress-strain curve, peak, cracks."""
@@ -45,7 +48,9 @@ def ucs(material: str = typer.Option("sandy-loam", "--material",
     check_range("--particles", particles, 50, 2_000_000)
     cfg = build_config(lambda: UCSConfig(material=material, n_particles=particles,
                                          bond_strength_scale=bond_strength_scale, seed=seed,
-                                         mu_roll=mu_roll),
+                                         mu_roll=mu_roll,
+                                         materials_file=None if materials is None
+                                         else str(materials)),
                        OPTIONS)
     build_config(cfg.soil_material, OPTIONS)
     if threads is not None:

@@ -142,6 +142,19 @@ class LabConfig:
         self._check("seed", whole(self.seed) and 0 <= self.seed < 2 ** 32,
                     "an integer 0..4294967295")
 
+    def _check_materials_file(self) -> None:
+        """``materials_file``, where given, a materials file that parses
+        (:func:`agridem.presets.load_paper_materials`)."""
+        if self.materials_file is None:
+            return
+        from agridem.presets import load_paper_materials
+
+        try:
+            load_paper_materials(self.materials_file)
+        except ConfigError as exc:
+            raise InvalidField(self.TEST, "materials_file", self.materials_file,
+                               str(exc), choice=True) from None
+
     def _check_threads(self) -> None:
         if self.threads is not None:
             self._check("threads", whole(self.threads) and self.threads >= 1, "an integer >= 1")

@@ -102,12 +102,12 @@ from agridem.lab.resume import (
     restored_crack_log,
     save_at,
 )
-from agridem.lab.shear_test import job_timings, window_and_servo
+from agridem.lab.shear_test import check_records, job_timings, window_and_servo
 from agridem.lab.specimen import SpecimenCache
 
-__all__ = ["DirectShearConfig", "DirectShearResult", "quick_config", "prepare_beds",
-           "assign_microparameters", "consolidate", "shear", "run_pressure",
-           "run_direct_shear", "DIRECT_SHEAR"]
+__all__ = ["DirectShearConfig", "DirectShearResult", "quick_config", "prepare_beds", "shear",
+           "assign_microparameters", "consolidate", "run_pressure", "run_direct_shear",
+           "DIRECT_SHEAR"]
 
 Log = Callable[[str], None]
 Progress = Callable[[str, float], None]
@@ -490,17 +490,6 @@ def _state_row(sim: Simulation, cfg: DirectShearConfig, speed: float, hb: float,
             "inertial_number": speed / hb * cfg.diameter / math.sqrt(sigma / rho)}
 
 
-def _check_physics(records: list[dict], stress: float) -> None:
-    for r in records:
-        if not (math.isfinite(r["shear_stress_pa"]) and math.isfinite(r["normal_stress_pa"])):
-            raise SimulationError(f"the stresses became non-finite at "
-                                  f"{r['displacement_m'] * 1e3:.2f} mm of shear")
-    tail = [r["normal_stress_pa"] for r in records[len(records) // 2:]]
-    if tail and max(tail) < 0.05 * stress:
-        raise SimulationError(f"the measured normal stress fell to {max(tail):.3g} Pa (target "
-                              f"{stress:g} Pa): the top disk lost the residue")
-
-
 def run_pressure(cfg: DirectShearConfig, stress: float, beds: Path,
                  progress: Progress | None = None, snapshot_dir: Path | None = None,
                  threads: int | None = None,
@@ -529,7 +518,7 @@ def run_pressure(cfg: DirectShearConfig, stress: float, beds: Path,
                     loading=info)
         t2 = time.perf_counter()
     rec = out["records"]
-    _check_physics(rec, stress)
+    check_records(rec, stress, "the top disk")
     crit, dev = window_and_servo(rec, stress, cfg.critical_window,
                                  0.1 * cfg.shear_displacement)
     return {"normal_stress_target_pa": stress, "records": rec, "critical": crit.as_dict(),

@@ -38,6 +38,9 @@ class DirectShearConfig(LabConfig):
         none; 388 kg/m^3 is what the paper-size ring shear derives from the measured
         bulk density (220 kg/m^3 at a packing of 0.567, docs/ring_shear.md).
         ``soil_density``: None = the preset's (2650 kg/m^3, an assumption).
+        ``mu_roll``: the residue's rolling friction (None: the material's, 0 in the paper).
+        ``materials_file``: a user's materials file laid over the paper's (residue and
+        soil; the format of agridem/data/materials.toml).
 
     Box (paper 4.2.1)
         ``box_diameter`` 63.5 mm; cylinders friction ``side_friction`` (0), covers
@@ -90,8 +93,9 @@ class DirectShearConfig(LabConfig):
     soil: str = "sandy-loam"
     k: float | None = None
     mu: float | None = None
-    mu_roll: float = 0.0
+    mu_roll: float | None = None
     measured_phi_deg: float | None = None
+    materials_file: str | None = None
     pressures: tuple[float, ...] = (12.5e3, 25e3, 40e3)
     n_soil: int = 6523
     n_residue: int = 7845
@@ -145,7 +149,9 @@ class DirectShearConfig(LabConfig):
     def validate(self) -> None:
         """Every field in its accepted range (:class:`~agridem.lab.base.InvalidField`)."""
         self._check_loading()
-        self._non_negative("mu_roll")
+        if self.mu_roll is not None:
+            self._non_negative("mu_roll")
+        self._check_materials_file()
         for name in ("n_soil", "n_residue"):
             self._check(name, whole(getattr(self, name)) and getattr(self, name) >= 20,
                         "an integer >= 20")
@@ -233,18 +239,19 @@ class DirectShearConfig(LabConfig):
 
     def resolved(self) -> "DirectShearConfig":
         """A copy with ``k``, ``mu`` and ``measured_phi_deg`` from the material data."""
-        pm = paper_residue("dst", "residue", self.residue, "the upper half takes")
+        pm = paper_residue("dst", "residue", self.residue, "the upper half takes",
+                           self.materials_file)
         soil = self.soil_material()
-        k, mu, phi = residue_microparameters(self, pm, pm.measured_interface_friction_deg)
-        return dataclasses.replace(self, residue=pm.name, soil=soil.name, k=k, mu=mu,
-                                   measured_phi_deg=phi)
+        return dataclasses.replace(self, residue=pm.name, soil=soil.name,
+                                   **residue_microparameters(
+                                       self, pm, pm.measured_interface_friction_deg))
 
     def soil_material(self):
         """The soil's :class:`~agridem.engine.materials.Material` (its paper name kept)."""
         from agridem.presets import get_paper_material
 
         try:
-            pm = get_paper_material(self.soil)
+            pm = get_paper_material(self.soil, self.materials_file)
         except ConfigError as exc:
             raise InvalidField("dst", "soil", self.soil, str(exc), choice=True) from None
         if pm.kind != "soil" or pm.material.pb_rmul <= 0:

@@ -227,7 +227,7 @@ def _summary(cfg, runs, envelope, bed_info, wall_s, workers, threads) -> dict:
         "soil": cfg.soil,
         "k": cfg.k,
         "mu": cfg.mu,
-        "mu_roll": cfg.mu_roll,
+        "mu_roll": cfg.mu_roll, "materials_file": cfg.materials_file,
         **_interface(cfg),
         "quick": cfg.quick,
         **normal_stress_fields(runs, "critical"),

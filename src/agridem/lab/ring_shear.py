@@ -88,7 +88,7 @@ from agridem.lab.resume import (
     restore_object,
     save_at,
 )
-from agridem.lab.shear_test import job_timings, window_and_servo
+from agridem.lab.shear_test import check_records, job_timings, window_and_servo
 from agridem.lab.specimen import SpecimenCache
 from agridem.lab.vessels import (
     PLATEN,
@@ -458,20 +458,6 @@ def shear(sim: Simulation, cfg: RingShearConfig, stress: float,
             "servo_sample_rms_deviation": math.sqrt(loads.dev_sq / max(loads.dev_n, 1))}
 
 
-def _check_physics(records: list[dict], stress: float) -> None:
-    """A :class:`SimulationError` when the curve shows that the model broke."""
-    for r in records:
-        if not (math.isfinite(r["shear_stress_pa"]) and math.isfinite(r["normal_stress_pa"])):
-            raise SimulationError(
-                f"the stresses became non-finite at {r['displacement_m'] * 1e3:.2f} mm of shear "
-                "(the model blew up: too fast a shear, too large a timestep or stiffness)")
-    tail = [r["normal_stress_pa"] for r in records[len(records) // 2:]]
-    if tail and max(tail) < 0.05 * stress:
-        raise SimulationError(
-            f"the measured normal stress fell to {max(tail):.3g} Pa (target {stress:g} Pa): "
-            "the top platen lost the specimen (too fast a shear or particles escaped)")
-
-
 def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
                  progress: Callable[[str, float], None] | None = None,
                  snapshot_dir: Path | None = None, threads: int | None = None,
@@ -506,7 +492,7 @@ def run_pressure(cfg: RingShearConfig, stress: float, specimen: Path,
                     loading=info)
         t2 = time.perf_counter()
     rec = out["records"]
-    _check_physics(rec, stress)
+    check_records(rec, stress, "the top platen")
     lo, hi = cfg.residual_window
     res, dev = window_and_servo(rec, stress, (lo, min(hi, cfg.shear_displacement)),
                                 min(cfg.record_interval * 2, 0.1 * cfg.shear_displacement))

@@ -37,9 +37,12 @@ class RingShearConfig(LabConfig):
     Material
         ``material``: a residue of the paper (``get_paper_material``); ``k`` and
         ``mu`` default to its Table 6 values, ``measured_phi_deg`` to Table 1.
-        ``mu_roll``: the particles' rolling friction ``mu_r`` (physics.md 11; default 0,
-        the paper's linear model), assigned after packing like ``mu``; the walls keep
-        theirs at 0, so only particle-particle contacts resist rolling.
+        ``mu_roll``: the particles' rolling friction ``mu_r`` (physics.md 11; default the
+        material's, 0 in the paper's linear model), assigned after packing like ``mu``; the
+        walls keep theirs at 0, so only particle-particle contacts resist rolling.
+        ``materials_file``: a materials file of the user's (the format of
+        agridem/data/materials.toml, e.g. the ``materials.toml`` of ``agridem calibrate``)
+        laid over the paper's: its values replace Table 6's.
         ``bulk_density`` (220 kg/m^3, section 3.1) fixes the particle density
         unless ``particle_density`` is given (see :func:`specimen_packing`).
 
@@ -103,8 +106,9 @@ class RingShearConfig(LabConfig):
     material: str = "flax"
     k: float | None = None
     mu: float | None = None
-    mu_roll: float = 0.0
+    mu_roll: float | None = None
     measured_phi_deg: float | None = None
+    materials_file: str | None = None
     pressures: tuple[float, ...] = (12.5e3, 25e3, 50e3)
     n_particles: int = 9680
     diameter: float = 2.0e-3
@@ -165,7 +169,9 @@ class RingShearConfig(LabConfig):
 
     def _validate_material(self) -> None:
         self._check_loading()
-        self._non_negative("mu_roll")
+        if self.mu_roll is not None:
+            self._non_negative("mu_roll")
+        self._check_materials_file()
         self._check("n_particles", whole(self.n_particles) and self.n_particles >= 10,
                     "an integer >= 10")
         self._check_seed()
@@ -246,9 +252,10 @@ class RingShearConfig(LabConfig):
 
     def resolved(self) -> "RingShearConfig":
         """A copy with ``k``, ``mu`` and ``measured_phi_deg`` filled from the material data."""
-        pm = paper_residue("rst", "material", self.material, "the ring shear test takes")
-        k, mu, phi = residue_microparameters(self, pm, pm.measured_internal_friction_deg)
-        return dataclasses.replace(self, material=pm.name, k=k, mu=mu, measured_phi_deg=phi)
+        pm = paper_residue("rst", "material", self.material, "the ring shear test takes",
+                           self.materials_file)
+        return dataclasses.replace(self, material=pm.name, **residue_microparameters(
+            self, pm, pm.measured_internal_friction_deg))
 
     def specimen_key(self) -> dict:
         """The parameters that determine the deposited specimen (cache key)."""

@@ -255,7 +255,7 @@ def _summary(cfg, runs, envelope, spec_info, wall_s, workers, threads) -> dict:
         "material": cfg.material,
         "k": cfg.k,
         "mu": cfg.mu,
-        "mu_roll": cfg.mu_roll,
+        "mu_roll": cfg.mu_roll, "materials_file": cfg.materials_file,
         "quick": cfg.quick,
         **normal_stress_fields(runs, "residual"),
         "residual_shear_stress_pa": [r.residual["shear_stress_pa"] for r in runs],

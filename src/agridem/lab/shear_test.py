@@ -18,6 +18,7 @@ the Mohr-Coulomb envelope through them:
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +31,7 @@ from agridem.errors import ConfigError
 from agridem.lab.base import InvalidField, LabResult
 from agridem.lab.runner import kpa_label, write_json
 
-__all__ = ["paper_residue", "residue_microparameters", "window_and_servo", "job_timings", "runs_and_envelope", "envelope_fields", "normal_stress_fields", "inertial_fields",
+__all__ = ["check_records", "paper_residue", "residue_microparameters", "window_and_servo", "job_timings", "runs_and_envelope", "envelope_fields", "normal_stress_fields", "inertial_fields",
            "run_fields", "write_run_csvs", "finish_outputs"]
 
 
@@ -63,15 +64,16 @@ class ShearResult(LabResult):
         return self.envelope.relative_error
 
 
-def paper_residue(test: str, field_name: str, name: str, takes: str):
+def paper_residue(test: str, field_name: str, name: str, takes: str, materials_file=None):
     """The paper's material ``name``, a crop residue, or :class:`InvalidField` naming the field.
 
-    ``takes`` says what takes the residue (``"the upper half takes"``).
+    ``takes`` says what takes the residue (``"the upper half takes"``); ``materials_file``:
+    a user's materials file over the paper's (:func:`agridem.presets.load_paper_materials`).
     """
     from agridem.presets import get_paper_material
 
     try:
-        pm = get_paper_material(name)
+        pm = get_paper_material(name, materials_file)
     except ConfigError as exc:
         raise InvalidField(test, field_name, name, str(exc), choice=True) from None
     if pm.kind != "residue":
@@ -81,12 +83,31 @@ def paper_residue(test: str, field_name: str, name: str, takes: str):
     return pm
 
 
-def residue_microparameters(cfg, pm, measured_phi_deg: float) -> tuple[float, float, float]:
-    """``(k, mu, measured angle)``: the config's, else the paper residue's (Table 6)."""
-    k = cfg.k if cfg.k is not None else float(pm.material.kn)
-    mu = cfg.mu if cfg.mu is not None else float(pm.material.mu)
-    phi = cfg.measured_phi_deg if cfg.measured_phi_deg is not None else measured_phi_deg
-    return k, mu, phi
+def residue_microparameters(cfg, pm, measured_phi_deg: float) -> dict:
+    """``k``, ``mu``, ``mu_roll`` and ``measured_phi_deg``: the config's, else the residue's
+    (Table 6, or the materials file's; the paper's rolling friction is 0)."""
+    pick = lambda mine, theirs: float(theirs) if mine is None else mine  # noqa: E731
+    return {"k": pick(cfg.k, pm.material.kn), "mu": pick(cfg.mu, pm.material.mu),
+            "mu_roll": pick(cfg.mu_roll, pm.material.rolling_friction),
+            "measured_phi_deg": pick(cfg.measured_phi_deg, measured_phi_deg)}
+
+
+def check_records(records: list[dict], stress: float, lost: str) -> None:
+    """A :class:`~agridem.errors.SimulationError` when a shear curve shows that the model
+    broke: non-finite stresses, or a normal stress that fell below 5 % of its target in
+    the second half (``lost``: what then lost the specimen, "the top platen")."""
+    from agridem.errors import SimulationError
+
+    for r in records:
+        if not (math.isfinite(r["shear_stress_pa"]) and math.isfinite(r["normal_stress_pa"])):
+            raise SimulationError(
+                f"the stresses became non-finite at {r['displacement_m'] * 1e3:.2f} mm of shear "
+                "(the model blew up: too fast a shear, too large a timestep or stiffness)")
+    tail = [r["normal_stress_pa"] for r in records[len(records) // 2:]]
+    if tail and max(tail) < 0.05 * stress:
+        raise SimulationError(
+            f"the measured normal stress fell to {max(tail):.3g} Pa (target {stress:g} Pa): "
+            f"{lost} lost the specimen (too fast a shear or particles escaped)")
 
 
 def window_and_servo(records: list[dict], stress: float, window: tuple[float, float],

@@ -98,6 +98,8 @@ class UCSConfig(LabConfig):
     # Rolling friction mu_r of the soil's contacts (physics.md 11; on the linear part of
     # bonded contacts, A-24), assigned after packing: not part of the specimen.
     mu_roll: float = 0.0
+    # A user's materials file laid over the paper's (agridem.presets.load_paper_materials).
+    materials_file: str | None = None
     radius: float = 1.0e-3  # paper 4.2.2: 2 mm spheres
     aspect_ratio: float = 2.0  # height / diameter
     packing_guess: float = 0.60  # sizes the mould
@@ -128,6 +130,7 @@ class UCSConfig(LabConfig):
         check("seed", whole(self.seed) and 0 <= self.seed < 2 ** 32, "an integer 0..4294967295")
         check("bond_strength_scale", self.bond_strength_scale > 0, "> 0")
         check("mu_roll", math.isfinite(self.mu_roll) and self.mu_roll >= 0, ">= 0")
+        self._check_materials_file()
         check("radius", self.radius > 0, "> 0 m")
         check("aspect_ratio", 0.5 <= self.aspect_ratio <= 4, "0.5..4")
         check("packing_guess", 0.4 < self.packing_guess < 0.74, "0.4..0.74")
@@ -149,7 +152,7 @@ class UCSConfig(LabConfig):
     def soil_material(self) -> Material:
         """The soil with its bond strengths scaled (name ``"soil"``)."""
         try:
-            pm = get_paper_material(self.material)
+            pm = get_paper_material(self.material, self.materials_file)
         except ConfigError as exc:
             raise InvalidField("ucs", "material", self.material, str(exc), choice=True) from None
         m = pm.material
