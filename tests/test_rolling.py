@@ -145,7 +145,8 @@ def test_lab_configs_take_mu_roll_outside_the_specimen_key():
 
     cfg = lab_test("rst").quick_config(material="flax")
     rolled = cfg.with_params(mu_roll=0.2)
-    assert rolled.mu_roll == 0.2 and cfg.mu_roll == 0.0
+    # Unset, it is the material's (0 in the paper's data, the linear model).
+    assert rolled.mu_roll == 0.2 and cfg.mu_roll is None and cfg.resolved().mu_roll == 0.0
     assert rolled.specimen_key() == cfg.specimen_key()
     assert rolled.to_dict()["mu_roll"] == 0.2
     with pytest.raises(ConfigError):
