@@ -20,6 +20,8 @@ from typing import Optional
 import typer
 
 from agridem.cli.campaign import common_options, parse_floats, parse_names
+from agridem.cli.options import (campaign_option, progress_option, scheduler_option,
+                                  threads_option, workers_option)
 
 __all__ = ["calibrate", "echo_result"]
 
@@ -41,17 +43,13 @@ def calibrate(
     seeds: str = typer.Option("1,2,3", "--seeds", help="Seeds of the replicates at the final "
                               "point (the first one runs the search)."),
     out: Path = typer.Option(Path("calibration_out"), "--out", help="Output directory."),
-    campaign_dir: Optional[Path] = typer.Option(None, "--campaign", help="Campaign folder "
-                                                "(store.sqlite, runs/); default --out."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of an existing "
-                                            "Dask scheduler (default: a LocalCluster)."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="LocalCluster worker "
-                                          "processes (default: one per core)."),
-    threads: Optional[int] = typer.Option(None, "--threads", help="numba threads per worker."),
+    campaign_dir: Optional[Path] = campaign_option(),
+    scheduler: Optional[str] = scheduler_option(),
+    workers: Optional[int] = workers_option(),
+    threads: Optional[int] = threads_option(),
     all_residues: bool = typer.Option(False, "--all", help="Calibrate the five residues of the "
                                       "paper (out/<residue>/), sharing the campaign."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress "
-                                  "bar."),
+    progress: bool = progress_option(),
 ) -> None:
     """Calibrate mu (mu_roll) on the RST angle and k on the DST angle, to a tolerance."""
     from agridem.calibrate.calibration import RESIDUES, calibrate as run_calibration

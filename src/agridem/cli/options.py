@@ -118,3 +118,39 @@ def echo_envelope_and_end(summary: dict, out: Path, phi_label: str = "phi") -> N
     typer.echo(f"wall time {s['wall_s']:.0f} s; results in {out}")
     for w in s.get("warnings", []):
         typer.echo(f"warning: {w}", err=True)
+
+
+# ------------------------------------------------------------------ campaign options
+# The options every campaign command (sensitivity, calibrate, paper) takes, declared once.
+def campaign_option():
+    import typer
+
+    return typer.Option(None, "--campaign", help="Campaign folder (store.sqlite, runs/); "
+                        "default --out.")
+
+
+def scheduler_option():
+    import typer
+
+    return typer.Option(None, "--scheduler", help="Address of an existing Dask scheduler "
+                        "(default: a LocalCluster).")
+
+
+def workers_option():
+    import typer
+
+    return typer.Option(None, "--workers", help="LocalCluster worker processes (default: one "
+                        "per core).")
+
+
+def threads_option():
+    import typer
+
+    return typer.Option(None, "--threads", help="numba threads per worker.")
+
+
+def progress_option():
+    import typer
+
+    return typer.Option(True, "--progress/--no-progress", help="Show the progress bar.")
+

@@ -22,6 +22,8 @@ from typing import Optional
 
 import typer
 
+from agridem.cli.options import progress_option, scheduler_option, workers_option
+
 __all__ = ["paper"]
 
 
@@ -47,14 +49,11 @@ def paper(
                                  help="Residues of the paper (comma separated)."),
     out: Path = typer.Option(Path("paper_out"), "--out", help="Output directory (the report, "
                              "the campaign, the study's files)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of an existing "
-                                            "Dask scheduler (default: a LocalCluster)."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="LocalCluster worker "
-                                          "processes (default: one per core)."),
+    scheduler: Optional[str] = scheduler_option(),
+    workers: Optional[int] = workers_option(),
     report_only: bool = typer.Option(False, "--report-only", help="Rebuild the report from "
                                      "--out/study.json without running anything."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress "
-                                  "bar."),
+    progress: bool = progress_option(),
 ) -> None:
     """Run the paper's study (sensitivity, calibration, validation) and write its report."""
     from agridem.cli.options import check_range, writable_folder

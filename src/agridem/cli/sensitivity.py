@@ -23,6 +23,8 @@ from typing import Optional
 import typer
 
 from agridem.cli.campaign import common_options, parse_floats
+from agridem.cli.options import (campaign_option, progress_option, scheduler_option,
+                                  threads_option, workers_option)
 
 __all__ = ["sensitivity"]
 
@@ -40,15 +42,11 @@ def sensitivity(
                                             "default the test's."),
     seed: int = typer.Option(1, "--seed", help="Seed of the specimen generation."),
     out: Path = typer.Option(Path("sensitivity_out"), "--out", help="Output directory."),
-    campaign_dir: Optional[Path] = typer.Option(None, "--campaign", help="Campaign folder "
-                                                "(store.sqlite, runs/); default --out."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of an existing "
-                                            "Dask scheduler (default: a LocalCluster)."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="LocalCluster worker "
-                                          "processes (default: one per core)."),
-    threads: Optional[int] = typer.Option(None, "--threads", help="numba threads per worker."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show the progress "
-                                  "bar."),
+    campaign_dir: Optional[Path] = campaign_option(),
+    scheduler: Optional[str] = scheduler_option(),
+    workers: Optional[int] = workers_option(),
+    threads: Optional[int] = threads_option(),
+    progress: bool = progress_option(),
     method: str = typer.Option("oat", "--method", help="oat: one parameter at a time (the "
                                "paper's); morris: Morris elementary effects over --params."),
     params: str = typer.Option("k,mu,mu_roll", "--params", help="With --method morris: the "
