@@ -21,7 +21,7 @@ $(BIN)/agridem: $(BIN)/python pyproject.toml
 install: $(BIN)/agridem
 
 demo: install
-	$(BIN)/agridem demo --out $(OUT)
+	$(BIN)/agridem paper --quick --out $(OUT)
 
 test: install
 	$(BIN)/python -m pytest -q

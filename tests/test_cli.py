@@ -56,9 +56,9 @@ def test_verify_unknown_selection():
 
 
 def test_demo_runs_the_quick_ring_shear_test(monkeypatch, tmp_path):
-    """``agridem demo`` (what ``make demo`` runs) hands the quick RST of flax at the
-    paper's three stresses to run_ring_shear (stopped there: the run itself is
-    covered by test_rst.py)."""
+    """``agridem demo`` (one quick ring shear; ``make demo`` runs ``agridem paper --quick``)
+    hands the quick RST of flax at the paper's three stresses to run_ring_shear (stopped
+    there: the run itself is covered by test_rst.py)."""
     import agridem.lab.ring_shear as ring_shear
 
     seen = {}

@@ -1,8 +1,9 @@
-"""``agridem demo``: the main job on a small default case.
+"""``agridem demo``: one quick virtual ring shear test, the smallest look at the package.
 
-The quick virtual ring shear test on flax residue at the paper's three normal
-stresses, with the paper's microparameters (Table 6), ending with the friction
-angle against the measured one (Table 1). Used by ``make demo``.
+The quick ring shear on flax residue at the paper's three normal stresses, with the
+paper's microparameters (Table 6), ending with the friction angle against the measured
+one (Table 1), in about two minutes. ``make demo`` runs the main job instead, the whole
+study: ``agridem paper --quick`` (:mod:`agridem.cli.paper`).
 """
 from __future__ import annotations
 
