@@ -319,3 +319,35 @@ def test_the_one_material_shortcut_changes_no_bit(local_damping):
     material[-1] += 1
     assert kernels.one_ball_material(material) == -1
     assert kernels.one_ball_material(material[:0]) == -1
+
+
+def test_every_contact_of_a_mixed_bonded_specimen_gets_its_own_pairs_properties():
+    # A bonded material and a linear one, mixed at random in an overlapping lattice:
+    # rows of both kinds run on across the blocks' ends, behind bonded contacts. Every
+    # unbonded contact's normal force must be its own pair's kn x overlap (a row that
+    # went on in the next block once took the materials of the block's last bond).
+    from agridem.engine.materials import Material
+    from agridem.engine.simulation import Simulation
+
+    r, n = 1e-3, 9
+    sim = Simulation(gravity=(0, 0, 0), dt=1e-7, threads=1)
+    sim.add_material(Material("bonded", 5e3, 2e3, 0.5, pb_kn=1e10, pb_ks=5e9, pb_ten=1e9,
+                              pb_coh=1e9, pb_rmul=0.5))
+    sim.add_material(Material("loose", 3e4, 3e4, 0.5))
+    sim.set_pair_properties("bonded", "loose", kn=70.0, ks=40.0)
+    g = np.arange(n) * 1.96 * r
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    kind = np.random.default_rng(3).random(len(pos)) < 0.5
+    sim.add_balls(pos[kind], r, "bonded")
+    sim.add_balls(pos[~kind], r, "loose")
+    sim.sort_balls()  # the two materials interleaved along the rows
+    assert sim.bond(["bonded"], within_material=True) > 0
+    sim.run(1)
+    c = sim.contacts()
+    c = c[(c.kind == "ball-ball") & ~c.bonded.astype(bool)]
+    mat = sim.balls.material
+    m1, m2 = mat[c.end1.astype(int).to_numpy()], mat[c.end2.astype(int).to_numpy()]
+    kn = {(0, 0): 5e3, (1, 1): 3e4, (0, 1): 70.0, (1, 0): 70.0}
+    expected = np.array([kn[a, b] for a, b in zip(m1, m2)]) * -c.gap.to_numpy()
+    assert (m1 == m2).sum() > 100 and (m1 != m2).sum() > 100
+    np.testing.assert_allclose(c.fn.to_numpy(), expected, rtol=1e-6)

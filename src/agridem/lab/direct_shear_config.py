@@ -22,7 +22,7 @@ __all__ = ["DirectShearConfig", "QUICK", "quick_config", "SPECIMEN_PROCEDURE", "
            "box_heights", "shear_speed_for"]
 
 #: Bumped whenever the bed preparation changes, so that cached beds are not reused.
-SPECIMEN_PROCEDURE = 2
+SPECIMEN_PROCEDURE = 3
 
 @dataclass
 class DirectShearConfig(LabConfig):

@@ -379,13 +379,14 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
                 b_torque[3 * i + 1] -= my
                 b_torque[3 * i + 2] -= mz
             if block_in[_BONDED + s] != 0.0:
-                mi = np.uint32(b_material[i])
-                j = np.uint32(c_pj[k])
-                mj = np.uint32(b_material[j])
-                if props[mi, mj, P_MODEL] == MODEL_PBOND:
+                # Own names for the bond's two materials: ``mi`` is the row's, which
+                # sweep 1 keeps using when the row goes on in the next block.
+                m1 = np.uint32(b_material[i])
+                m2 = np.uint32(b_material[np.uint32(c_pj[k])])
+                if props[m1, m2, P_MODEL] == MODEL_PBOND:
                     (state, fbn, bsx, bsy, bsz, mbt, bbx, bby, bbz, released,
                      bx, by, bz) = bond_law(
-                        bond_props(props, mi, mj), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1],
+                        bond_props(props, m1, m2), c_fbn[k], c_fbs[k, 0], c_fbs[k, 1],
                         c_fbs[k, 2], c_mbt[k], c_mbb[k, 0], c_mbb[k, 1], c_mbb[k, 2],
                         (flag & F_NORMAL) != 0, block_in[_NOX + s], block_in[_NOY + s],
                         block_in[_NOZ + s], block_in[_R1 + s], block_in[_R2 + s], nx, ny, nz,
