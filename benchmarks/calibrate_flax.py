@@ -35,8 +35,10 @@ WALL_BUDGET_S = 45 * 60
 
 def _row(name: str, res, wall_s: float) -> dict:
     d = res.to_dict()
-    searches = d["evaluations"]["searches"]
-    rst_quick = sum(n for k, n in searches.items() if k.startswith("rst-"))
+    # The budget counts simulations: a point the search asks for again (the memoised
+    # end of mu's range, where the mu_r search starts) costs nothing.
+    rst_quick = len({(r["mu"], r["mu_roll"], r["k"], r["seed"]) for r in res.rows
+                     if r["step"] in ("rst-mu", "rst-mu_roll") and r["quick"]})
     return {
         "material": name, "status": d["status"], "parameters": d["parameters"],
         "achieved_deg": d["achieved_deg"], "relative_errors": d["relative_errors"],

@@ -29,12 +29,13 @@ def _pyplot():
 def plot_stress_displacement(curves, path=None, title: str = "Ring shear test",
                              measured=None, group: str = "normal_stress_target_pa",
                              x: str = "displacement_m", y: str = "shear_stress_pa",
-                             window=None):
+                             window=None, window_label: str = "residual window"):
     """Shear stress (kPa) against shear displacement (mm), one line per normal stress.
 
     ``curves``: a DataFrame with columns ``group``, ``x``, ``y`` (SI units).
     ``measured``: optional DataFrame of the same layout (laboratory curves, drawn
-    dashed).  ``window``: optional (lo, hi) displacement window to shade.
+    dashed).  ``window``: optional (lo, hi) displacement window to shade, labelled
+    ``window_label``.
     Returns the figure (saved to ``path`` when given).
     """
     plt = _pyplot()
@@ -50,7 +51,7 @@ def plot_stress_displacement(curves, path=None, title: str = "Ring shear test",
                         label=f"measured, {p / 1e3:g} kPa")
     if window is not None:
         ax.axvspan(window[0] * 1e3, window[1] * 1e3, color="0.9", zorder=0,
-                   label="residual window")
+                   label=window_label)
     ax.set_xlabel("Shear displacement (mm)")
     ax.set_ylabel("Shear stress (kPa)")
     ax.set_xlim(left=0)

@@ -225,7 +225,9 @@ def _make_beds(cfg: DirectShearConfig, threads: int | None, say: Log) -> tuple[S
     sim.update_material(RESIDUE, local_damping=cfg.local_damping)
     _set_damping(sim, 0.0)
     _close_gap(sim, cfg)
-    _solve(sim, cfg, "settling with the test damping", 1_000_000)
+    # No settling here: every pressure's consolidation servos the soil from this state
+    # and settles it at its own normal stress (at paper size a rest here cost as many
+    # steps as both drops together).
     sim.sort_balls()
     res = sim.balls.material == sim.material_index(RESIDUE)
     top = float((sim.balls.pos[res, 2] + sim.balls.radius[res]).max())
@@ -332,7 +334,9 @@ def consolidate(sim: Simulation, cfg: DirectShearConfig, stress: float,
     bottom, top = sim.wall("bottom"), sim.wall("top")
     set_interface(sim, cfg, False)
     rho = _inertial_density(sim)
-    vmax = lambda h: cfg.inertial_number_target * (h / cfg.diameter) * math.sqrt(stress / rho)  # noqa: E731
+    i_compress = (cfg.compression_inertial_number if cfg.compression_inertial_number is not None
+                  else cfg.inertial_number_target)
+    vmax = lambda h: i_compress * (h / cfg.diameter) * math.sqrt(stress / rho)  # noqa: E731
     h_soil = -float(bottom.center[2])
     seat = stress if cfg.bond_stress is None else min(cfg.bond_stress, stress)
     servo = sim.servo(bottom, seat, cfg.area, (0.0, 0.0, 1.0), gain=cfg.servo_gain,

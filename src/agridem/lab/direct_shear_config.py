@@ -73,7 +73,10 @@ class DirectShearConfig(LabConfig):
         system settled again. "Settled": over ``settle_window`` steps the disk moved
         less than ``settle_tolerance`` diameters, the stress is within
         ``stress_tolerance`` of the target and the mean unbalanced ratio below
-        ``equilibrium_ratio``; at most ``max_compress_steps`` per stage.
+        ``equilibrium_ratio``; at most ``max_compress_steps`` per stage. Both servos'
+        speed caps are ``I (H/d) sqrt(p/rho)`` with ``I`` = ``compression_inertial_number``
+        (None: ``inertial_number_target``; docs/direct_shear.md has the study that chose
+        the default) and ``H`` the bed's height.
 
     Shearing (4.2.4)
         The lower cylinder, bottom disk and lower lip move along +x at a constant
@@ -125,6 +128,7 @@ class DirectShearConfig(LabConfig):
     settle_tolerance: float = 1e-3
     stress_tolerance: float = 0.01
     max_compress_steps: int = 400_000
+    compression_inertial_number: float | None = None
     # shearing
     shear_strain: float = 0.15
     critical_fraction: float = 1.0 / 3.0
@@ -182,6 +186,11 @@ class DirectShearConfig(LabConfig):
         self._check("servo_gain", 0 < self.servo_gain < 1, "(0, 1)")
         if self.bond_stress is not None:
             self._positive("bond_stress", "Pa")
+        if self.compression_inertial_number is not None:
+            self._check("compression_inertial_number",
+                        finite(self.compression_inertial_number)
+                        and 0 < self.compression_inertial_number <= 0.1,
+                        "0 < I <= 0.1 (None: inertial_number_target)")
         self._check("inertial_number_target",
                     finite(self.inertial_number_target)
                     and 0 < self.inertial_number_target <= self.inertial_number_limit,

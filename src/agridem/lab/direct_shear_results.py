@@ -255,6 +255,8 @@ def _summary(cfg, runs, envelope, bed_info, wall_s, workers, threads) -> dict:
         "shear_strain": cfg.shear_strain,
         "steps_per_run": [r.info["compress_steps"] + r.info["shear_steps"] for r in runs],
         "shear_steps_per_run": [r.info["shear_steps"] for r in runs],
+        "consolidation_steps_per_run": [{k: r.info.get(k) for k in (
+            "soil_compress_steps", "residue_compress_steps", "settle_steps")} for r in runs],
         "wall_s": wall_s,
         "wall_s_per_run": [r.info["wall_s"] for r in runs],
         "shear_wall_s_per_run": [r.info["shear_wall_s"] for r in runs],
@@ -278,7 +280,8 @@ def write_outputs(result: DirectShearResult, out: Path) -> None:
     window = tuple(0.1 * w / cfg.box_diameter for w in cfg.critical_window)
     fig = plot_stress_displacement(curves, None, title=f"Direct shear test, {cfg.residue} on "
                                    f"{cfg.soil}" + (" (quick case)" if cfg.quick else ""),
-                                   x="strain_plot", window=window)
+                                   x="strain_plot", window=window,
+                                   window_label="critical-state window")
     fig.axes[0].set_xlabel("Shear strain (% of the box diameter)")
     fig.savefig(out / "stress_strain.png", dpi=130)
     import matplotlib.pyplot as plt

@@ -429,13 +429,17 @@ def _specimen(cfg: UCSConfig, specimen, cache_dir, say: Log) -> tuple[Simulation
         return Simulation.load_checkpoint(specimen), False
     if cache_dir is None:
         return prepare_specimen(cfg, say), True
-    cache = SpecimenCache(cache_dir, prefix="ucs_specimen")
-    found = cache.lookup(cfg)
-    if found is not None:
-        return Simulation.load_checkpoint(found[0]), False
-    sim = prepare_specimen(cfg, say)
-    cache.store(sim, cfg, {"specimen_key": cfg.specimen_key(), "version": __version__})
-    return sim, True
+    # obtain(): one process prepares a specimen that several want at once, and a
+    # damaged cached file is reported and prepared again.
+    made = []
+
+    def prepare() -> tuple[Simulation, dict]:
+        made.append(True)
+        return (prepare_specimen(cfg, say),
+                {"specimen_key": cfg.specimen_key(), "version": __version__})
+
+    path, _ = SpecimenCache(cache_dir, prefix="ucs_specimen").obtain(cfg, prepare, say)
+    return Simulation.load_checkpoint(path), bool(made)
 
 
 def _test_summary(cfg: UCSConfig, sim: Simulation, n_bonds: int, state: dict,
