@@ -22,8 +22,8 @@ Procedure (paper section, then where it is implemented; parameters in
 2. **Beds** (4.2.2, :func:`prepare_beds`). The soil spheres are generated in a
    loose cloud in the lower half and dropped under gravity with low friction; a
    separator wall is placed at the shear plane; the residue spheres are generated
-   above it and dropped. Both beds at rest, the top cover is placed on the residue
-   and the state cached (keyed by what shapes the beds): every pressure, and every
+   above it and dropped; the bottom disk lifts the soil against the separator. The
+   top cover is placed on the residue and the state cached (keyed by what shapes the beds): every pressure, and every
    later run that changes only the residue's ``k`` or ``mu`` (or the residue
    itself: all residues share one density), starts from it.
 3. **Microparameters** (4.2.3, :func:`assign_microparameters`). Soil: Table 5
@@ -191,9 +191,10 @@ def prepare_beds(cfg: DirectShearConfig, cache_dir=None, log: Log | None = None,
     """Drop the soil, put in the separator, drop the residue; or reuse the cached beds.
 
     Returns ``(checkpoint path, info)``. The beds fall at ``deposit_friction`` with
-    normal dashpots and no local damping (a dynamic stage), then are settled with the
-    test damping; the residue with ``deposit_stiffness``. The top disk is placed just
-    above the residue.
+    normal dashpots and no local damping (a dynamic stage), each until at rest; the
+    residue with ``deposit_stiffness``. Then the test damping is set, the bottom disk
+    lifts the soil against the separator, and the top disk is placed just above the
+    residue.
     """
     say = log or (lambda s: None)
     return bed_cache(cache_dir).obtain(cfg, lambda: _make_beds(cfg, threads, say), say)
@@ -225,9 +226,8 @@ def _make_beds(cfg: DirectShearConfig, threads: int | None, say: Log) -> tuple[S
     sim.update_material(RESIDUE, local_damping=cfg.local_damping)
     _set_damping(sim, 0.0)
     _close_gap(sim, cfg)
-    # No settling here: every pressure's consolidation servos the soil from this state
-    # and settles it at its own normal stress (at paper size a rest here cost as many
-    # steps as both drops together).
+    # No rest here: every pressure's consolidation servos the soil from this state and
+    # settles it at its own normal stress, which a rest now would only do twice.
     sim.sort_balls()
     res = sim.balls.material == sim.material_index(RESIDUE)
     top = float((sim.balls.pos[res, 2] + sim.balls.radius[res]).max())

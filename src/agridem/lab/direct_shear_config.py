@@ -57,7 +57,8 @@ class DirectShearConfig(LabConfig):
         ``deposit_friction`` and normal dashpots of ratio ``deposit_damping_ratio``
         (no local damping: the fall is a dynamic stage) until the mean unbalanced
         ratio is below ``equilibrium_ratio``; then the test damping (local
-        ``local_damping``) and rest again. The residue falls with the stiffness
+        ``local_damping``) and the soil lifted against the separator (no rest: each
+        pressure's consolidation settles the beds). The residue falls with the stiffness
         ``deposit_stiffness`` whatever its ``k`` (the paper assigns the
         microparameters after packing), so the beds do not depend on ``k`` or ``mu``
         nor on which residue it is: one cached pair of beds serves them all.
