@@ -292,7 +292,7 @@ def calibrate(campaign, material: str, *, tests=("rst", "dst"), target_rst_deg=N
     (default: the lab tests on ``campaign``, with ``overrides`` for every config).
     ``bracket``: ``{param: (lo, hi)}`` over :data:`DEFAULT_BRACKET`. ``confirm``: the
     tests confirmed at paper size when ``quick_then_full`` (the ring shear by default: a
-    paper-size direct shear of 14,368 spheres runs for hours on a small machine).
+    paper-size direct shear of 14,368 spheres adds 15 minutes and more on two cores).
     ``start``: where the searches begin (``{"mu": .., "mu_roll": .., "k": ..}``, e.g. read
     off a phi(mu, mu_r) map; default the residue's Table 6 values and mu_r = 0).
     """
