@@ -177,8 +177,9 @@ def test_interface_angle_rises_with_residue_stiffness(cache):
 REFERENCE = os.path.join(os.path.dirname(__file__), "data", "dst_quick_vs_full.json")
 
 
-def _quick_against_paper_size(cache):
-    """The quick case of flax (seed 1) and the paper-size reference's numbers."""
+@pytest.fixture(scope="module")
+def quick_and_full(cache):
+    """The quick case of flax (seed 1), run once, and the paper-size reference's numbers."""
     with open(REFERENCE) as fh:
         full = json.load(fh)["full"]
     res = run_direct_shear(quick_config(residue="flax"), workers=2, cache_dir=cache,
@@ -187,17 +188,17 @@ def _quick_against_paper_size(cache):
 
 
 @slow
-def test_quick_case_gives_the_paper_size_angle(cache):
+def test_quick_case_gives_the_paper_size_angle(quick_and_full):
     """The issue's check on the angle: the quick case within 2 deg of the paper-size DST."""
-    quick, full = _quick_against_paper_size(cache)
+    quick, full = quick_and_full
     assert abs(quick["phi_deg"] - full["phi_deg"]) <= 2.0
 
 
 @slow
 @pytest.mark.xfail(strict=True, reason="measured: the quick case is 1-15 % stronger than the "
                    "paper size (25 kPa: 15 % for seed 1; docs/direct_shear.md)")
-def test_quick_case_gives_the_paper_size_stresses(cache):
+def test_quick_case_gives_the_paper_size_stresses(quick_and_full):
     """The issue's check on the stresses: within 10 % of the paper-size DST at every pressure."""
-    quick, full = _quick_against_paper_size(cache)
+    quick, full = quick_and_full
     for tau, ref in zip(quick["shear_stress_pa"], full["shear_stress_pa"]):
         assert abs(tau / ref - 1.0) < 0.10, (tau, ref)

@@ -23,8 +23,8 @@ Procedure (paper section, then where it is implemented; parameters in
    loose cloud in the lower half and dropped under gravity with low friction; a
    separator wall is placed at the shear plane; the residue spheres are generated
    above it and dropped; the bottom disk lifts the soil against the separator. The
-   top cover is placed on the residue and the state cached (keyed by what shapes the beds): every pressure, and every
-   later run that changes only the residue's ``k`` or ``mu`` (or the residue
+   top cover is placed on the residue and the state cached (keyed by what shapes the
+   beds): every pressure, and every later run that changes only the residue's ``k`` or ``mu`` (or the residue
    itself: all residues share one density), starts from it.
 3. **Microparameters** (4.2.3, :func:`assign_microparameters`). Soil: Table 5
    (linear part and parallel bond); residue: Table 6 (``--k``, ``--mu``); the
@@ -102,7 +102,8 @@ from agridem.lab.resume import (
     restored_crack_log,
     save_at,
 )
-from agridem.lab.shear_test import check_records, job_timings, window_and_servo
+from agridem.lab.shear_test import (check_records, compression_inertial_number, job_timings,
+                                     window_and_servo)
 from agridem.lab.specimen import SpecimenCache
 
 __all__ = ["DirectShearConfig", "DirectShearResult", "quick_config", "prepare_beds", "shear",
@@ -334,8 +335,7 @@ def consolidate(sim: Simulation, cfg: DirectShearConfig, stress: float,
     bottom, top = sim.wall("bottom"), sim.wall("top")
     set_interface(sim, cfg, False)
     rho = _inertial_density(sim)
-    i_compress = (cfg.compression_inertial_number if cfg.compression_inertial_number is not None
-                  else cfg.inertial_number_target)
+    i_compress = compression_inertial_number(cfg)
     vmax = lambda h: i_compress * (h / cfg.diameter) * math.sqrt(stress / rho)  # noqa: E731
     h_soil = -float(bottom.center[2])
     seat = stress if cfg.bond_stress is None else min(cfg.bond_stress, stress)

@@ -88,7 +88,8 @@ from agridem.lab.resume import (
     restore_object,
     save_at,
 )
-from agridem.lab.shear_test import check_records, job_timings, window_and_servo
+from agridem.lab.shear_test import (check_records, compression_inertial_number, job_timings,
+                                     window_and_servo)
 from agridem.lab.specimen import SpecimenCache
 from agridem.lab.vessels import (
     PLATEN,
@@ -283,10 +284,7 @@ def compress(sim: Simulation, cfg: RingShearConfig, stress: float,
     if resume is None:
         rho = _inertial_density(sim)
         h = ring_specimen_height(cfg, walls)
-        i_compress = (cfg.compression_inertial_number
-                      if cfg.compression_inertial_number is not None
-                      else cfg.inertial_number_target)
-        vmax = i_compress * (h / cfg.diameter) * math.sqrt(stress / rho)
+        vmax = compression_inertial_number(cfg) * (h / cfg.diameter) * math.sqrt(stress / rho)
         servo = sim.servo(walls["top"], stress, cfg.area, (0.0, 0.0, -1.0),
                           gain=cfg.servo_gain, max_speed=vmax)
         step0, z_prev = sim.step, float(walls["top"].center[2])

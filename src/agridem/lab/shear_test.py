@@ -92,6 +92,14 @@ def residue_microparameters(cfg, pm, measured_phi_deg: float) -> dict:
             "measured_phi_deg": pick(cfg.measured_phi_deg, measured_phi_deg)}
 
 
+def compression_inertial_number(cfg) -> float:
+    """The consolidation servo's inertial number: ``compression_inertial_number``, else
+    the shearing's ``inertial_number_target``."""
+    if cfg.compression_inertial_number is not None:
+        return cfg.compression_inertial_number
+    return cfg.inertial_number_target
+
+
 def check_records(records: list[dict], stress: float, lost: str) -> None:
     """A :class:`~agridem.errors.SimulationError` when a shear curve shows that the model
     broke: non-finite stresses, or a normal stress that fell below 5 % of its target in

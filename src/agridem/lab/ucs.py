@@ -431,15 +431,10 @@ def _specimen(cfg: UCSConfig, specimen, cache_dir, say: Log) -> tuple[Simulation
         return prepare_specimen(cfg, say), True
     # obtain(): one process prepares a specimen that several want at once, and a
     # damaged cached file is reported and prepared again.
-    made = []
-
-    def prepare() -> tuple[Simulation, dict]:
-        made.append(True)
-        return (prepare_specimen(cfg, say),
-                {"specimen_key": cfg.specimen_key(), "version": __version__})
-
-    path, _ = SpecimenCache(cache_dir, prefix="ucs_specimen").obtain(cfg, prepare, say)
-    return Simulation.load_checkpoint(path), bool(made)
+    path, info = SpecimenCache(cache_dir, prefix="ucs_specimen").obtain(
+        cfg, lambda: (prepare_specimen(cfg, say),
+                      {"specimen_key": cfg.specimen_key(), "version": __version__}), say)
+    return Simulation.load_checkpoint(path), not info.get("reused")
 
 
 def _test_summary(cfg: UCSConfig, sim: Simulation, n_bonds: int, state: dict,
