@@ -24,8 +24,8 @@ Procedure (paper section, then where it is implemented; parameters in
    separator wall is placed at the shear plane; the residue spheres are generated
    above it and dropped; the bottom disk lifts the soil against the separator. The
    top cover is placed on the residue and the state cached (keyed by what shapes the
-   beds): every pressure, and every later run that changes only the residue's ``k`` or ``mu`` (or the residue
-   itself: all residues share one density), starts from it.
+   beds): every pressure, and every later run that changes only the residue's ``k``
+   or ``mu`` (or the residue itself: all residues share one density), starts from it.
 3. **Microparameters** (4.2.3, :func:`assign_microparameters`). Soil: Table 5
    (linear part and parallel bond); residue: Table 6 (``--k``, ``--mu``); the
    soil-residue contacts by surface property inheritance (Table 7).
