@@ -221,6 +221,33 @@ def test_two_campaigns_share_one_store(tmp_path):
                            "WHERE status = 'done'").fetchone() == (12, 12)
 
 
+def _open_store_at(folder, barrier, results):
+    barrier.wait()
+    try:
+        ResultStore(folder, driver=True).close()
+        results.put("ok")
+    except Exception as exc:  # reported to the test, not raised in the child
+        results.put(repr(exc))
+
+
+def test_drivers_opening_a_new_store_at_once_all_get_it(tmp_path):
+    """The WAL switch of a fresh store is contended: every opener must wait, not fail."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    outcomes = []
+    for round_ in range(12):
+        barrier, results = ctx.Barrier(6), ctx.Queue()
+        procs = [ctx.Process(target=_open_store_at, args=(tmp_path / str(round_), barrier, results))
+                 for _ in range(6)]
+        for proc in procs:
+            proc.start()
+        outcomes += [results.get(timeout=60) for _ in procs]
+        for proc in procs:
+            proc.join(timeout=60)
+    assert outcomes == ["ok"] * len(outcomes)
+
+
 # ============================================================================ real lab tasks
 #: What a summary may differ in between two runs of the same config: times, and the
 #: pool layout the run reports.

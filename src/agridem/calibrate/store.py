@@ -151,6 +151,28 @@ class Row:
         return cls(**d)
 
 
+def _wal_mode(db: sqlite3.Connection) -> str:
+    """Switch ``db`` to WAL and return the journal mode it is in.
+
+    The switch needs an exclusive lock, and SQLite answers a connection that holds a
+    shared lock while asking for one with SQLITE_BUSY at once, without its busy
+    handler (to avoid a deadlock). Drivers that open a new store together hit that, so
+    the switch is retried here, up to the busy timeout.
+    """
+    deadline = time.monotonic() + BUSY_TIMEOUT_MS / 1000
+    pause = 0.005
+    while True:
+        try:
+            return db.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) and "busy" not in str(exc):
+                raise
+            if time.monotonic() > deadline:
+                raise
+        time.sleep(pause)
+        pause = min(2 * pause, 0.2)
+
+
 class ResultStore:
     """The SQLite store of a campaign (``path``: the file, or the campaign folder).
 
@@ -172,7 +194,7 @@ class ResultStore:
             raise ConfigError(f"campaign store = {str(path)!r}: cannot open it ({exc})") from None
         self.db.row_factory = sqlite3.Row
         self.db.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
-        mode = self.db.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+        mode = _wal_mode(self.db)
         if str(mode).lower() != "wal":  # pragma: no cover - a file system without shared memory
             raise ConfigError(f"campaign store = {str(path)!r}: WAL mode refused ({mode})")
         self.db.execute("PRAGMA synchronous = NORMAL")
