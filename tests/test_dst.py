@@ -89,7 +89,7 @@ def test_outputs_written(tiny):
                 "interface_mu", "normal_stress_pa", "shear_stress_pa", "phi_deg", "cohesion_pa",
                 "r2", "measured_phi_deg", "relative_error", "n_soil", "n_residue", "bonds_intact",
                 "bonds_broken", "escaped_particles", "inertial_number_max", "wall_s", "seed",
-                "version", "mu_roll"):
+                "version", "mu_roll", "soil_mu_roll"):
         assert key in s, key
     assert s["interface_kn"] == pytest.approx(7.0e3, rel=0.02)  # Table 7, flax
     assert s["interface_mu"] == pytest.approx(0.425)
@@ -102,7 +102,7 @@ def test_outputs_written(tiny):
 def test_beds_do_not_depend_on_k_mu_or_residue():
     base = quick_config(residue="flax")
     for other in (base.with_params(k=5e3), base.with_params(mu=0.1),
-                  base.with_params(mu_roll=0.2),
+                  base.with_params(mu_roll=0.2), base.with_params(soil_mu_roll=0.3),
                   base.with_params(residue="wheat"), base.with_params(pressures=(40e3,))):
         assert other.specimen_hash() == base.specimen_hash()
     assert base.with_params(seed=2).specimen_hash() != base.specimen_hash()
@@ -142,6 +142,7 @@ def test_compression_inertial_number_is_checked():
     (["--strain", "0.31"], "--strain"),
     (["--pressures", "-5e3"], "--pressures"),
     (["--mu-roll", "-0.1"], "--mu-roll"),
+    (["--soil-mu-roll", "-0.1"], "--soil-mu-roll"),
 ])
 def test_cli_rejects_bad_input(args, option, tmp_path):
     r = subprocess.run([sys.executable, "-m", "agridem.cli", "dst", *args, "--out", str(tmp_path)],
@@ -161,7 +162,9 @@ def _phi(cache, **params) -> float:
 @slow
 @pytest.mark.xfail(strict=True, reason="measured: mu = 0.1 gives 34.2 deg, mu = 0.6 29.1 deg "
                    "(the net force 23.7 and 22.5): the unbonded soil and the interlocking of "
-                   "the sphere layers cap the interface (docs/direct_shear.md)")
+                   "the sphere layers cap the interface, and the right half's lateral load "
+                   "falls with mu; soil_mu_roll = 0.3 raises the strength at both mu but not "
+                   "the order (38.0 / 33.1 deg; docs/direct_shear.md)")
 def test_interface_angle_rises_with_residue_friction(cache):
     """Figure 14's trend: a larger residue mu gives a larger interface angle."""
     assert _phi(cache, mu=0.1) < _phi(cache, mu=0.6)
@@ -202,3 +205,20 @@ def test_quick_case_gives_the_paper_size_stresses(quick_and_full):
     quick, full = quick_and_full
     for tau, ref in zip(quick["shear_stress_pa"], full["shear_stress_pa"]):
         assert abs(tau / ref - 1.0) < 0.10, (tau, ref)
+
+
+def test_soil_rolling_friction_strengthens_the_soil_not_the_interface():
+    """``soil_mu_roll`` reaches the soil-soil contacts; the interface keeps min(mu_r) = 0."""
+    from agridem.engine.simulation import Simulation
+    from agridem.lab.direct_shear import assign_microparameters
+    from agridem.lab.shear_box import RESIDUE, SOIL, box_materials
+
+    cfg = quick_config(residue="flax", soil_mu_roll=0.3).resolved()
+    sim = Simulation()
+    for m in box_materials(cfg, cfg.soil_material(), cfg.residue_density):
+        sim.add_material(m)
+    assert sim.contact_properties(SOIL, SOIL)["rolling_friction"] == 0.0  # the beds' drop
+    assign_microparameters(sim, cfg)
+    assert sim.contact_properties(SOIL, SOIL)["rolling_friction"] == pytest.approx(0.3)
+    assert sim.contact_properties(SOIL, RESIDUE)["rolling_friction"] == 0.0
+    assert sim.contact_properties(RESIDUE, RESIDUE)["rolling_friction"] == 0.0

@@ -31,7 +31,8 @@ __all__ = ["dst", "OPTIONS"]
 
 #: The option that sets each field of DirectShearConfig (for the one-line errors).
 OPTIONS = {"residue": "--residue", "soil": "--soil", "k": "--k", "mu": "--mu",
-           "mu_roll": "--mu-roll", "materials_file": "--materials",
+           "mu_roll": "--mu-roll", "soil_mu_roll": "--soil-mu-roll",
+           "materials_file": "--materials",
            "pressures": "--pressures", "shear_strain": "--strain", "n_soil": "--particles-soil",
            "n_residue": "--particles-residue", "seed": "--seed", "threads": "--threads",
            "shear_speed": "--shear-speed"}
@@ -48,6 +49,10 @@ def dst(
                                             "mu_r (physics.md 11), >= 0; default the "
                                             "material's; the interface inherits min(mu_r) "
                                             "with the soil's (0 in materials.toml)."),
+    soil_mu_roll: Optional[float] = typer.Option(None, "--soil-mu-roll", help="Soil rolling "
+                                                 "friction mu_r, >= 0; default the soil's (0 in "
+                                                 "Table 5): the soil's strength once its bonds "
+                                                 "are broken (docs/direct_shear.md)."),
     materials: Optional[Path] = typer.Option(None, "--materials", help="A materials file (the format of agridem/data/"
                                           "materials.toml, e.g. the materials.toml of agridem "
                                           "calibrate) over the paper's: its values replace Table 6's."),
@@ -81,7 +86,8 @@ def dst(
     from agridem.lab.direct_shear import run_direct_shear
 
     cfg = _config(residue, soil, k, mu, pressures, strain, particles_soil, particles_residue,
-                  seed, quick, area_correction, shear_speed, threads, mu_roll, materials)
+                  seed, quick, area_correction, shear_speed, threads, mu_roll, materials,
+                  soil_mu_roll)
     check_run_folders(workers, out, cache_dir)
     typer.echo(f"direct shear test: {cfg.residue} on {cfg.soil}, {cfg.n_soil} + "
                f"{cfg.n_residue} spheres of {cfg.diameter * 1e3:g} mm, normal stresses "
@@ -94,12 +100,15 @@ def dst(
                "interface kn = "
                f"{s['interface_kn']:.3g}, ks = {s['interface_ks']:.3g} N/m, mu = "
                f"{s['interface_mu']:g}")
+    if s["soil_mu_roll"]:
+        typer.echo(f"soil mu_roll = {s['soil_mu_roll']:g}")
     echo_pressure_lines(s, "shear_stress_pa", "tau", extra=("escaped_particles", "escaped"))
     echo_envelope_and_end(s, out, "interface phi")
 
 
 def _config(residue, soil, k, mu, pressures, strain, particles_soil, particles_residue, seed,
-            quick, area_correction, shear_speed, threads, mu_roll=None, materials=None):
+            quick, area_correction, shear_speed, threads, mu_roll=None, materials=None,
+            soil_mu_roll=None):
     """The validated, resolved config of the options (one-line errors naming the option)."""
     from agridem.lab.direct_shear_config import DirectShearConfig, quick_config
 
@@ -108,6 +117,7 @@ def _config(residue, soil, k, mu, pressures, strain, particles_soil, particles_r
                  "pressures": parse_pressures(pressures), "shear_strain": strain, "seed": seed,
                  "area_correction": area_correction}
     optional = {"n_soil": particles_soil, "n_residue": particles_residue,
+                "soil_mu_roll": soil_mu_roll,
                 "shear_speed": shear_speed, "threads": threads}
     overrides.update({key: v for key, v in optional.items() if v is not None})
     make = quick_config if quick else DirectShearConfig

@@ -252,7 +252,7 @@ def assign_microparameters(sim: Simulation, cfg: DirectShearConfig) -> None:
     """
     soil = cfg.soil_material()
     sim.update_material(SOIL, kn=soil.kn, ks=soil.ks, mu=soil.mu,
-                        local_damping=cfg.local_damping)
+                        rolling_friction=soil.rolling_friction, local_damping=cfg.local_damping)
     sim.update_material(RESIDUE, kn=cfg.k, ks=cfg.k, mu=cfg.mu, rolling_friction=cfg.mu_roll,
                         local_damping=cfg.local_damping)
     _set_damping(sim, 0.0)

@@ -39,6 +39,10 @@ class DirectShearConfig(LabConfig):
         bulk density (220 kg/m^3 at a packing of 0.567, docs/ring_shear.md).
         ``soil_density``: None = the preset's (2650 kg/m^3, an assumption).
         ``mu_roll``: the residue's rolling friction (None: the material's, 0 in the paper).
+        ``soil_mu_roll``: the soil's rolling friction (None: the soil material's, 0 in
+        Table 5): the knob for the soil's strength once its bonds are broken
+        (docs/direct_shear.md). The soil-residue contacts inherit the smaller of the two
+        (``min``, as for ``mu``), so it strengthens the soil, not the interface.
         ``materials_file``: a user's materials file laid over the paper's (residue and
         soil; the format of agridem/data/materials.toml).
 
@@ -98,6 +102,7 @@ class DirectShearConfig(LabConfig):
     k: float | None = None
     mu: float | None = None
     mu_roll: float | None = None
+    soil_mu_roll: float | None = None
     measured_phi_deg: float | None = None
     materials_file: str | None = None
     pressures: tuple[float, ...] = (12.5e3, 25e3, 40e3)
@@ -154,8 +159,9 @@ class DirectShearConfig(LabConfig):
     def validate(self) -> None:
         """Every field in its accepted range (:class:`~agridem.lab.base.InvalidField`)."""
         self._check_loading()
-        if self.mu_roll is not None:
-            self._non_negative("mu_roll")
+        for name in ("mu_roll", "soil_mu_roll"):
+            if getattr(self, name) is not None:
+                self._non_negative(name)
         self._check_materials_file()
         for name in ("n_soil", "n_residue"):
             self._check(name, whole(getattr(self, name)) and getattr(self, name) >= 20,
@@ -271,6 +277,8 @@ class DirectShearConfig(LabConfig):
         m = pm.material
         if self.soil_density is not None:
             m = m.replace(density=self.soil_density)
+        if self.soil_mu_roll is not None:
+            m = m.replace(rolling_friction=self.soil_mu_roll)
         return m
 
     def specimen_key(self) -> dict:

@@ -75,14 +75,16 @@ def half_cylinder_mesh(radius: float, z0: float, z1: float, theta0: float, segme
 
 
 def box_materials(cfg, soil: Material, residue_density: float) -> list[Material]:
-    """Soil (deposition friction), residue (deposition stiffness) and the wall materials.
+    """Soil (deposition friction, no rolling friction), residue (deposition stiffness) and
+    the wall materials.
 
     The walls carry the residue's deposition stiffness; :func:`assign` in the
     procedure sets the test values. Friction 1 on the covers, 0 on the cylinders.
     """
     k = float(cfg.deposit_stiffness)
     return [
-        soil.replace(name=SOIL, mu=cfg.deposit_friction, local_damping=cfg.local_damping),
+        soil.replace(name=SOIL, mu=cfg.deposit_friction, rolling_friction=0.0,
+                     local_damping=cfg.local_damping),
         Material(RESIDUE, kn=k, ks=k, mu=cfg.deposit_friction, density=residue_density,
                  local_damping=cfg.local_damping),
         Material(COVER, kn=k, ks=k, mu=cfg.cover_friction),
