@@ -27,7 +27,7 @@ import numpy as np
 from agridem.engine import arrays as A
 from agridem.engine import rebuild as R
 from agridem.engine.checkpoint import read_state, write_state
-from agridem.engine.contact import F_ACTIVE, MODEL_PBOND, P_MODEL, row_properties
+from agridem.engine.contact import BONDED, F_ACTIVE, MODEL_PBOND, P_MODEL, row_properties
 from agridem.engine.contact import rolling_on, with_rolling_state
 from agridem.engine.contact.table import build_table, check_ball_pairs, check_override
 from agridem.engine.contact.table import lawless_pairs
@@ -479,7 +479,8 @@ class Simulation(WallHost, OperationHost, Observables):
         rolling = rolling_on(self.props)  # rolling moments only with rolling resistance
         state.active = with_rolling_state(state.active, rolling)
         state.wall_contacts = with_rolling_state(state.wall_contacts, rolling)
-        done, status = run_cycles(self.balls, self.pairs, state.active, self.wall_contacts,
+        done, status = run_cycles(self.balls, self._cycle_pairs(), state.active,
+                                  self.wall_contacts,
                                   self.walls, self.props, self.gravity, self.dt, self.skin,
                                   self._active_skin_range(), steps, self._chunk,
                                   self._wall_disp, numba.get_num_threads(),
@@ -491,6 +492,22 @@ class Simulation(WallHost, OperationHost, Observables):
             self._needs_build = True
         elif status == 2:
             fail_nonfinite(self)
+
+    def _cycle_pairs(self) -> A.Pairs:
+        """The pair table the cycle loop takes: without its bond fields when no bond is
+        intact.
+
+        The kernels test for bonds by the shape of the bond fields: with them every
+        candidate's bond state is read in the pair pass and every ball's slots are
+        searched for bond moments, work that a model whose bonds have all broken (a
+        soil sheared past its peak) does for nothing. Without them the cycle gives the
+        same bits: a broken bond carries no load, and none can form inside a loop
+        (:meth:`bond` makes them). The broken bonds' records stay in ``self.pairs``.
+        """
+        pairs = self.pairs
+        if pairs.bstate.shape[0] and not bool(np.any(pairs.bstate == BONDED)):
+            pairs = pairs._replace(**A.bond_state(0))
+        return pairs
 
     def run_until(self, condition: Callable[["Simulation"], bool], check_every: int = 100,
                   max_steps: int = 10_000_000) -> bool:
