@@ -218,3 +218,29 @@ def test_unbonded_material_has_no_bond_state():
     with pytest.raises(ConfigError, match="no material forms bonds"):
         sim.bond()
     assert UNBONDED == 0
+
+
+def test_a_model_whose_bonds_all_broke_runs_the_same_bits_without_them(monkeypatch):
+    """With no bond intact the cycle leaves the bond fields out (it is cheaper): the
+    same positions, to the bit, as the cycle that carries them."""
+    from agridem.bench import build_b1
+
+    def settled_and_broken():
+        sim = build_b1(400)
+        sim.run(3000)
+        sim.update_material("grain", pb_rmul=0.5, pb_kn=2.0e9, pb_ks=1.0e9, pb_ten=1e6,
+                            pb_coh=1e6)
+        assert sim.bond(["grain"]) > 0
+        sim.pairs.bstate[sim.pairs.bstate == BONDED] = BROKEN_TENSION
+        return sim
+
+    lean = settled_and_broken()
+    assert lean._cycle_pairs().bstate.shape[0] == 0  # the bond fields left out
+    lean.run(500)
+    monkeypatch.setattr(Simulation, "_cycle_pairs", lambda self: self.pairs)
+    full = settled_and_broken()
+    full.run(500)
+    assert full.pairs.bstate.shape[0] == len(full.pairs.pj)
+    assert np.array_equal(lean.balls.pos, full.balls.pos)
+    assert np.array_equal(lean.balls.spin, full.balls.spin)
+    assert lean.bond_counts() == full.bond_counts()
