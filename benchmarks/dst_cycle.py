@@ -54,8 +54,9 @@ def consolidated_dst(path: Path, stress: float, threads: int) -> None:
 
 
 def case(name: str, b1_state: Path, dst_state: Path):
-    from agridem.engine.simulation import Simulation
     from agridem.engine import arrays as A
+    from agridem.engine.simulation import Simulation
+    from agridem.lab.direct_shear import DirectShearConfig
     from agridem.lab.shear_box import LOWER_WALLS, SIDE, SOIL
 
     if name == "b1":
@@ -72,8 +73,8 @@ def case(name: str, b1_state: Path, dst_state: Path):
     elif name == "dst-no-mesh":
         for wall in ("upper_right", "upper_left"):
             sim.wall(wall).translate((0.0, 0.0, 10.0))
-        sim.add_cylinder("upper", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 0.5 * 63.5e-3, 0.0, 0.06, SIDE,
-                         inner=True)
+        sim.add_cylinder("upper", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), DirectShearConfig().radius,
+                         0.0, 0.06, SIDE, inner=True)
     return sim
 
 
