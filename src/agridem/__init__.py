@@ -121,7 +121,51 @@ def _skip_numba_blas_probe() -> None:
             del sys.modules[name]
 
 
+def _run_the_code_that_is_cached() -> None:
+    """Make a kernel run its own copies of its callees, as a process loading it from the cache does.
+
+    numba links every callee it compiles into each caller's LLVM module as a weak
+    (``linkonce_odr``) copy, optimised with the caller, and also keeps the callee's own
+    compiled code. At run time a weak symbol resolves to the first definition loaded: in
+    the process that compiles, the callee's own code (loaded when it was compiled); in a
+    process that loads the caller from the cache, the caller's copy. Under the hot loops'
+    fast-math flags (``engine.kernels.flat.FAST``: contraction to FMA) the copies round
+    differently, so the two kinds of process gave different bits (docs/performance.md).
+    Giving the copies internal linkage once the caller's module is optimised makes every
+    caller call its own copies in every process; the module that other callers link in
+    is made first, as numba makes it. Nothing else changes: the machine code is the code
+    that processes loading from the cache ran before.
+    """
+    try:
+        import llvmlite.binding as ll
+        from numba.core.codegen import CPUCodeLibrary
+    except ImportError:  # pragma: no cover - numba's layout changed
+        return
+    optimise = getattr(CPUCodeLibrary, "_optimize_final_module", None)
+    if optimise is None or getattr(optimise, "_agridem", False):
+        return
+
+    def _optimize_final_module(self):
+        optimise(self)
+        mod = self._final_module
+        if self._shared_module is None:
+            # What numba's _get_module_for_linking makes: this library's own functions
+            # become weak for the callers that link it in.
+            shared = mod.clone()
+            for fn in shared.functions:
+                if not fn.is_declaration and fn.linkage == ll.Linkage.external:
+                    fn.linkage = "linkonce_odr"
+            self._shared_module = shared
+        for fn in mod.functions:
+            if not fn.is_declaration and fn.linkage == ll.Linkage.linkonce_odr:
+                fn.linkage = "internal"
+
+    _optimize_final_module._agridem = True
+    CPUCodeLibrary._optimize_final_module = _optimize_final_module
+
+
 _use_source_keyed_numba_cache()
 _prefer_openmp_threads()
 _return_freed_blocks()
 _skip_numba_blas_probe()
+_run_the_code_that_is_cached()
