@@ -220,27 +220,61 @@ def test_unbonded_material_has_no_bond_state():
     assert UNBONDED == 0
 
 
+def _bonded_b1(strength: float, break_every: int):
+    """B1's settled 400-ball bed, bonded; every ``break_every``-th bond then broken."""
+    from agridem.bench import build_b1
+
+    sim = build_b1(400)
+    sim.run(3000)
+    sim.update_material("grain", pb_rmul=0.5, pb_kn=2.0e9, pb_ks=1.0e9, pb_ten=strength,
+                        pb_coh=strength)
+    assert sim.bond(["grain"]) > 0
+    live = np.nonzero(sim.pairs.bstate == BONDED)[0]
+    sim.pairs.bstate[live[::break_every]] = BROKEN_TENSION
+    return sim
+
+
 def test_a_model_whose_bonds_all_broke_runs_the_same_bits_without_them(monkeypatch):
     """With no bond intact the cycle leaves the bond fields out (it is cheaper): the
     same positions, to the bit, as the cycle that carries them."""
-    from agridem.bench import build_b1
-
-    def settled_and_broken():
-        sim = build_b1(400)
-        sim.run(3000)
-        sim.update_material("grain", pb_rmul=0.5, pb_kn=2.0e9, pb_ks=1.0e9, pb_ten=1e6,
-                            pb_coh=1e6)
-        assert sim.bond(["grain"]) > 0
-        sim.pairs.bstate[sim.pairs.bstate == BONDED] = BROKEN_TENSION
-        return sim
-
-    lean = settled_and_broken()
-    assert lean._cycle_pairs().bstate.shape[0] == 0  # the bond fields left out
+    lean = _bonded_b1(1e6, 1)
+    assert lean._cycle_pairs(lean._active).bstate.shape[0] == 0  # the bond fields left out
     lean.run(500)
-    monkeypatch.setattr(Simulation, "_cycle_pairs", lambda self: self.pairs)
-    full = settled_and_broken()
+    monkeypatch.setattr(Simulation, "_cycle_pairs", lambda self, active: self.pairs)
+    full = _bonded_b1(1e6, 1)
     full.run(500)
     assert full.pairs.bstate.shape[0] == len(full.pairs.pj)
     assert np.array_equal(lean.balls.pos, full.balls.pos)
     assert np.array_equal(lean.balls.spin, full.balls.spin)
     assert lean.bond_counts() == full.bond_counts()
+
+
+def test_the_marks_of_the_bonded_balls_change_no_bit(monkeypatch):
+    """Only the balls of intact bonds do the bond work (``Active.bonded``): the same
+    positions, spins and bond forces, to the bit, as when every ball is marked."""
+
+    def half_bonded():  # marked and unmarked balls side by side
+        sim = _bonded_b1(2e4, 2)
+        sim.gravity = np.array([0.0, 0.0, -30.0])  # load the rest until some break
+        return sim
+
+    marked = half_bonded()
+    bonded = marked._cycle_pairs(marked._active) is marked.pairs
+    assert bonded and 0 < int(marked._active.bonded.sum()) < marked.n_balls
+    marked.run(800)
+    original = Simulation._cycle_pairs
+
+    def mark_all(self, active):
+        pairs = original(self, active)
+        active.bonded[:] = 1
+        return pairs
+
+    monkeypatch.setattr(Simulation, "_cycle_pairs", mark_all)
+    every = half_bonded()
+    every.run(800)
+    for name in ("pos", "spin"):
+        assert np.array_equal(getattr(marked.balls, name), getattr(every.balls, name))
+    for name in ("fbn", "fbs", "mbt", "mbb"):
+        assert np.array_equal(getattr(marked.pairs, name), getattr(every.pairs, name))
+    assert marked.bond_counts() == every.bond_counts()
+    assert np.abs(marked.pairs.mbb).max() > 0  # the bonds carried moments

@@ -124,6 +124,9 @@ class Active(NamedTuple):
     # Rolling moment on end2 (contact.rolling): as many rows as ``fs`` when some pair
     # has rolling resistance, none otherwise (contact.with_rolling_state).
     mr: np.ndarray  # (>= m, 3) or (0, 3)
+    # 1: the ball has an intact bond (set when a cycle loop starts; bonds break inside
+    # a loop but none form, so it stays a superset): the bond work skips the others.
+    bonded: np.ndarray  # (n,) uint8
 
 
 # The per-slot contact history of :class:`Active`, which a neighbour build, a
@@ -213,7 +216,7 @@ def empty_active(n: int, m: int, rolling: bool = False) -> Active:
                   np.zeros(m, np.int32), np.zeros((m, 8)), np.zeros(n + 1, np.int32),
                   np.zeros(m, np.int32), np.zeros((n, 3), np.float32), np.zeros(n, np.uint8),
                   np.zeros((m, 3)), np.zeros(m), np.zeros((m, 3)), np.zeros(m, np.uint8),
-                  np.zeros((m if rolling else 0, 3)))
+                  np.zeros((m if rolling else 0, 3)), np.zeros(n, np.uint8))
 
 
 def active_for(active: Active | dict | None, n: int, m: int,

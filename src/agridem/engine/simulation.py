@@ -479,7 +479,7 @@ class Simulation(WallHost, OperationHost, Observables):
         rolling = rolling_on(self.props)  # rolling moments only with rolling resistance
         state.active = with_rolling_state(state.active, rolling)
         state.wall_contacts = with_rolling_state(state.wall_contacts, rolling)
-        done, status = run_cycles(self.balls, self._cycle_pairs(), state.active,
+        done, status = run_cycles(self.balls, self._cycle_pairs(state.active), state.active,
                                   self.wall_contacts,
                                   self.walls, self.props, self.gravity, self.dt, self.skin,
                                   self._active_skin_range(), steps, self._chunk,
@@ -493,20 +493,26 @@ class Simulation(WallHost, OperationHost, Observables):
         elif status == 2:
             fail_nonfinite(self)
 
-    def _cycle_pairs(self) -> A.Pairs:
-        """The pair table the cycle loop takes: without its bond fields when no bond is
-        intact.
+    def _cycle_pairs(self, active: A.Active) -> A.Pairs:
+        """The pair table the cycle loop takes, and ``active.bonded`` marked.
 
-        The kernels test for bonds by the shape of the bond fields: with them every
-        candidate's bond state is read in the pair pass and every ball's slots are
-        searched for bond moments, work that a model whose bonds have all broken (a
-        soil sheared past its peak) does for nothing. Without them the cycle gives the
-        same bits: a broken bond carries no load, and none can form inside a loop
-        (:meth:`bond` makes them). The broken bonds' records stay in ``self.pairs``.
+        With the bond fields every candidate's bond state is read and every ball's
+        slots are searched for bond moments: only the rows and balls of intact bonds
+        (the marks) do it, and a table with no intact bond leaves the fields out (a
+        soil sheared past its peak). Both give the same bits: a broken bond carries no
+        load, and bonds break inside a cycle loop but none form (:meth:`bond` makes
+        them), so the marks stay a superset. The broken bonds' records stay in
+        ``self.pairs``.
         """
         pairs = self.pairs
-        if pairs.bstate.shape[0] and not bool(np.any(pairs.bstate == BONDED)):
-            pairs = pairs._replace(**A.bond_state(0))
+        if pairs.bstate.shape[0] == 0:
+            return pairs
+        intact = pairs.bstate == BONDED
+        if not bool(intact.any()):
+            return pairs._replace(**A.bond_state(0))
+        active.bonded[:] = 0
+        active.bonded[pairs.pi[intact]] = 1
+        active.bonded[pairs.pj[intact]] = 1
         return pairs
 
     def run_until(self, condition: Callable[["Simulation"], bool], check_every: int = 100,

@@ -168,6 +168,7 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
     b_e_damp = balls.e_damp
     a_offset = flat.offset
     a_hot = active.hot
+    a_bonded = active.bonded
     a_col_ptr = active.col_ptr
     a_col_idx = active.col_idx
     a_load = flat.load
@@ -234,7 +235,7 @@ def advance_chunk(balls, pairs, active, flat, wall_contacts, walls, props, dt, c
             tx -= a * a_load[8 * slot + 3]
             ty -= a * a_load[8 * slot + 4]
             tz -= a * a_load[8 * slot + 5]
-        if has_moment:
+        if has_moment and a_bonded[i]:
             tx, ty, tz = bond_moments(active, c_bstate, c_mbt, c_mbb, i, tx, ty, tz)
         if rolling is not None:
             for q in range(a_col_ptr[i], a_col_ptr[i + 1]):

@@ -188,6 +188,7 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
     a_fn = active.fn
     a_nold = flat.nold
     a_cflag = active.cflag
+    a_bonded = active.bonded
     m = c_pj.shape[0]
     has_bonds = c_bstate.shape[0] == m and m > 0
     g0 = gravity[0]
@@ -224,6 +225,7 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
     xi = yi = zi = ri = imi = vi0 = vi1 = vi2 = wi0 = wi1 = wi2 = 0.0
     mi = np.uint32(0)
     in_row = False
+    row_bonds = False
     while ii < r1:
         # Sweep 1, row after row until the block is full: every active candidate is
         # written to the next column, which is kept only for a contact (no branch on
@@ -249,6 +251,8 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
                 imi = b_inv_mass[i]
                 vi0, vi1, vi2 = load3(b_vel, i)
                 wi0, wi1, wi2 = load3(b_spin, i)
+                # A ball without an intact bond reads no bond state.
+                row_bonds = has_bonds and a_bonded[i] != 0
                 in_row = True
             if q == q1:
                 ii += 1
@@ -272,7 +276,7 @@ def pair_rows(balls, pairs, active, flat, props, gravity, dt, r0, r1, one_materi
                 reach = ri + rj + props[mi, mj, P_RGAP]
                 block_props(block_in, c, props, mi, mj)
             d2 = dx * dx + dy * dy + dz * dz
-            bonded = has_bonds and c_bstate[k] == BONDED
+            bonded = row_bonds and c_bstate[k] == BONDED
             flag = a_cflag[slot]
             touch = (((reach >= 0.0) & (d2 <= reach * reach)) | bonded) & (d2 != 0.0)
             block_state(block_in, c, flag, a_fs[3 * slot], a_fs[3 * slot + 1], a_fs[3 * slot + 2],
