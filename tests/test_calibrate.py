@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import tomllib
 
 import pytest
@@ -202,7 +201,7 @@ def test_calibration_through_a_campaign_of_synthetic_tasks(tmp_path):
     assert again.evaluations["tasks_reused"] == again.evaluations["tasks"]
 
 
-@pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
+@pytest.mark.slow
 def test_calibration_of_a_tiny_ring_shear_on_dask(tmp_path):
     """The whole RST step on real (tiny) ring shear tasks: the angle measured at mu = 0.3
     is found again from Table 6's 0.425, within the tolerance."""

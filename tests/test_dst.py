@@ -24,8 +24,6 @@ from agridem.lab.shear_box import half_cylinder_mesh
 TINY = dict(box_diameter=0.040, n_soil=323, n_residue=389, shear_strain=0.10,
             settle_window=500, segments_per_half=32, threads=1, pressures=(12.5e3, 40e3))
 
-slow = pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
-
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
@@ -159,7 +157,7 @@ def _phi(cache, **params) -> float:
     return res.summary["phi_deg"]
 
 
-@slow
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured: mu = 0.1 gives 34.2 deg, mu = 0.6 29.1 deg "
                    "(the net force 23.7 and 22.5): the unbonded soil and the interlocking of "
                    "the sphere layers cap the interface, and the right half's lateral load "
@@ -170,7 +168,7 @@ def test_interface_angle_rises_with_residue_friction(cache):
     assert _phi(cache, mu=0.1) < _phi(cache, mu=0.6)
 
 
-@slow
+@pytest.mark.slow
 def test_interface_angle_rises_with_residue_stiffness(cache):
     """Figure 13's trend: a stiffer residue gives a larger interface angle."""
     assert _phi(cache, k=2e3) < _phi(cache, k=5e4)
@@ -190,14 +188,14 @@ def quick_and_full(cache):
     return res.summary, full
 
 
-@slow
+@pytest.mark.slow
 def test_quick_case_gives_the_paper_size_angle(quick_and_full):
     """The issue's check on the angle: the quick case within 2 deg of the paper-size DST."""
     quick, full = quick_and_full
     assert abs(quick["phi_deg"] - full["phi_deg"]) <= 2.0
 
 
-@slow
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured: the quick case is 1-15 % stronger than the "
                    "paper size (25 kPa: 15 % for seed 1; docs/direct_shear.md)")
 def test_quick_case_gives_the_paper_size_stresses(quick_and_full):

@@ -245,7 +245,7 @@ def test_quick_case_matches_full_ring_at_50kpa(cache):
     _check_quick_against_full((50e3,), cache)
 
 
-@pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
+@pytest.mark.slow
 def test_quick_case_matches_full_ring_all_pressures(cache):
     _check_quick_against_full(tuple(sorted(_full_ring_reference())), cache)
 

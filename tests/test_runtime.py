@@ -98,7 +98,7 @@ print(sim.step, hashlib.sha256(sim.balls.pos.tobytes()).hexdigest(),
 """
 
 
-@pytest.mark.skipif(not os.environ.get("AGRIDEM_SLOW"), reason="slow: set AGRIDEM_SLOW=1")
+@pytest.mark.slow
 def test_a_run_that_compiles_the_kernels_gives_the_bits_of_one_that_loads_them(tmp_path):
     """The DST box in a process that compiles every kernel, then in one that loads them."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
